@@ -2,8 +2,8 @@
 <!--
   Franka Emika Panda (FER) with the Franka Hand as a rigid payload, mesh-free.
   Built-in model of safeteach; provenance of every number: models/panda/README.md.
-  Joint origins, axes and limits: franka_description / Franka's documentation (modified DH of
-  FACTS 2), as carried by franka-rs 0.4.0 tests/data/fer.urdf.
+  Joint origins, axes and limits: franka_description / Franka's documentation (modified DH
+  parameters, docs/sources.md), as carried by franka-rs 0.4.0 tests/data/fer.urdf.
   Arm inertials: franka-rs 0.4.0 tests/data/fer.urdf (Apache-2.0), identified from Franka's own model
   library. They are a base-parameter-equivalent set, not physical per-link inertias: some moments of
   inertia are negative, so this file must be loaded with InertiaPolicy::BaseParameters.

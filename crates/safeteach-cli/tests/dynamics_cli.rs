@@ -5,27 +5,16 @@ use nalgebra::SMatrix;
 use safeteach_dynamics::{compute_all_terms, forward_dynamics, panda, Data, JointVec, Model};
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+mod common;
+use common::{root, safeteach, text};
 
 const Q6: &str = "0.1,-0.785,0.2,-2.356,0.3,1.571";
 const Q7: &str = "0.1,-0.785,0.2,-2.356,0.3,1.571,0.785";
 
-fn root() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-}
-
-/// Runs `safeteach <args>` from the repository root.
-fn safeteach(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_safeteach"))
-        .args(args)
-        .current_dir(root())
-        .env("RUST_BACKTRACE", "1")
-        .output()
-        .expect("cannot run the safeteach binary")
-}
-
 fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    text(&o.stderr)
 }
 
 /// `safeteach dynamics <args>`, which must succeed; its JSON and its stderr.

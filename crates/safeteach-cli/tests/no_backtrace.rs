@@ -6,28 +6,12 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn root() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-}
+mod common;
+use common::{root, safeteach};
 
 /// A fresh scratch directory for this test binary.
 fn scratch(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("clean-errors")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_safeteach"))
-        .args(args)
-        .current_dir(root())
-        .env("RUST_BACKTRACE", "1")
-        .env("RUST_LIB_BACKTRACE", "1")
-        .output()
-        .expect("cannot run the safeteach binary")
+    common::tmp("clean-errors", name)
 }
 
 /// The checks of every bad-input case: exit code 2, nothing on stdout, stderr starting with
@@ -71,8 +55,7 @@ fn assert_clean_error(what: &str, o: &Output, needles: &[&str]) {
 }
 
 fn case(what: &str, args: &[&str], needles: &[&str]) {
-    let args: Vec<&std::ffi::OsStr> = args.iter().map(std::ffi::OsStr::new).collect();
-    assert_clean_error(what, &run(&args), needles);
+    assert_clean_error(what, &safeteach(args), needles);
 }
 
 /// A few KiB of deterministic garbage (SplitMix64 bytes).
@@ -245,7 +228,7 @@ fn dynamics_bad_inputs_give_one_error_line_and_exit_2() {
     {
         use std::os::unix::ffi::OsStrExt;
         let bad = std::ffi::OsStr::from_bytes(b"panda\xff6");
-        let o = run(&[
+        let o = safeteach(&[
             std::ffi::OsStr::new("dynamics"),
             std::ffi::OsStr::new("--robot"),
             bad,

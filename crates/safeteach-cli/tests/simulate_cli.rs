@@ -3,34 +3,15 @@
 //! message naming the file and the field, never a panic).
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
 use std::time::Instant;
 
-fn root() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-}
+mod common;
+use common::{root, safeteach, text};
 
 /// A fresh directory under Cargo's temporary directory for integration tests.
 fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("simulate_cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn safeteach(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_safeteach"))
-        .args(args)
-        .current_dir(root())
-        .env("RUST_BACKTRACE", "1")
-        .output()
-        .expect("cannot run the safeteach binary")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
+    common::tmp("simulate_cli", name)
 }
 
 /// The column names of the table in `docs/log-columns.md` (first cell of each row of the

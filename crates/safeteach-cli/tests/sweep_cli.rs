@@ -3,27 +3,13 @@
 //! accepted by `simulate --seed` (exact replay is checked in `safeteach-sim/tests/sweep.rs`).
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
 
-fn root() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-}
+mod common;
+use common::safeteach;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("sweep_cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn safeteach(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_safeteach"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run safeteach")
+    common::tmp("sweep_cli", name)
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //!
 //! Sampling tolerances: the barrier condition is enforced at the 1 kHz sample instants with the
 //! command held in between, so between two samples the state can move by at most what one
-//! period allows. With the Panda's Cartesian limits (1.7 m/s, 13 m/s², FACTS §2) the tool moves at
+//! period allows. With the Panda's Cartesian limits (1.7 m/s, 13 m/s², docs/sources.md) the tool moves at
 //! most `ε_ρ = v dt + ½ a dt² ≈ 1.7 mm` in a period, and `h` (31) changes by at most
 //! `ε_h = (a_br + a_max) dt = 0.023 m/s` (its derivative (40) is bounded below by `−a_br` plus the
 //! acceleration term on the safe set).

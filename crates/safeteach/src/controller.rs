@@ -1,5 +1,5 @@
 //! The 1 ms step of the safety-filtered compliance controller (Sec. III), in the order of
-//! `../shared/STYLE.md`: dynamics → pose error → nominal impedance (22) → barrier rows (42)–(44)
+//! its stages: dynamics → pose error → nominal impedance (22) → barrier rows (42)–(44)
 //! → QP (47) → compliance variation (48)–(51) and tank (57)–(67) → joint torque (16).
 
 use crate::barrier::sphere::{sphere_row, BarrierState};

@@ -103,7 +103,7 @@ fn hdot_prediction_matches_the_trajectory() {
         scale_seen = scale_seen.max(fd.abs());
     }
     println!("max relative error of ḣ: exact {:.2e}, exact6 {:.2e}, paper {:.2e} (|ḣ| up to {scale_seen:.2})", worst[0], worst[1], worst[2]);
-    // The paper form drops the coupling of moments and angular velocity into v̇ (FACTS §3):
+    // The paper form drops the coupling of moments and angular velocity into v̇ (docs/findings.md):
     // its error is not round-off. This assertion documents that it is measurably wrong.
     assert!(
         worst[2] > 1e-3,
