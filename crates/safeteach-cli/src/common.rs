@@ -1,31 +1,43 @@
-//! Pieces shared by the commands: the `--form(s)` values and the progress bar.
+//! Pieces shared by the commands: the parser of `--form(s)` values and the progress bar.
 
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use safeteach::DynamicsForm;
 use std::io::IsTerminal;
 use std::time::Duration;
 
-/// A dynamics form of the safety constraint, as given on the command line.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Form {
-    /// Exact operational-space rows; only the force is corrected.
-    Exact,
-    /// Exact rows, all six components of the command corrected.
-    Exact6,
-    /// The paper's 3×3 blocks Φ, Γ of (35)–(36).
-    Paper,
-    /// A point-mass (kinematic) braking barrier.
-    Kinematic,
+/// The clap parser of a `--form(s)` value: the names and one-line descriptions of
+/// [`DynamicsForm::ALL`] as the possible values, parsed with `DynamicsForm`'s `FromStr`.
+#[derive(Clone, Copy, Debug)]
+pub struct FormParser;
+
+impl FormParser {
+    fn value(f: DynamicsForm) -> PossibleValue {
+        PossibleValue::new(f.as_str()).help(f.description())
+    }
+
+    fn names() -> PossibleValuesParser {
+        PossibleValuesParser::new(DynamicsForm::ALL.map(Self::value))
+    }
 }
 
-impl From<Form> for DynamicsForm {
-    fn from(f: Form) -> Self {
-        match f {
-            Form::Exact => DynamicsForm::Exact,
-            Form::Exact6 => DynamicsForm::Exact6,
-            Form::Paper => DynamicsForm::Paper,
-            Form::Kinematic => DynamicsForm::Kinematic,
-        }
+impl TypedValueParser for FormParser {
+    type Value = DynamicsForm;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<DynamicsForm, clap::Error> {
+        // The possible-values parser gives clap's usual "invalid value … [possible values: …]".
+        let name = Self::names().parse_ref(cmd, arg, value)?;
+        name.parse()
+            .map_err(|e| clap::Error::raw(clap::error::ErrorKind::InvalidValue, e))
+    }
+
+    fn possible_values(&self) -> Option<Box<dyn Iterator<Item = PossibleValue> + '_>> {
+        Some(Box::new(DynamicsForm::ALL.into_iter().map(Self::value)))
     }
 }
 

@@ -5,10 +5,11 @@
 //! Exit status: 0; 2 for a bad scenario or an unwritable output directory; 1 with `--check` when
 //! a verdict fails (or for a failure that is not the input's fault).
 
-use crate::common::{self, Form};
+use crate::common::{self, FormParser};
 use crate::runtime_failure;
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
+use safeteach::DynamicsForm;
 use safeteach_sim::figures::FigureError;
 use safeteach_sim::output::{
     simulate, summary, verdicts_hold, write_figures_and_report, write_log_csv, write_summary_json,
@@ -42,8 +43,8 @@ pub struct Args {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Dynamics form of the safety constraint [default: the scenario's].
-    #[arg(long, value_enum, value_name = "FORM")]
-    pub form: Option<Form>,
+    #[arg(long, value_parser = FormParser, value_name = "FORM")]
+    pub form: Option<DynamicsForm>,
     /// With a [sweep] table in the scenario: run the sweep draw with this seed (the `seed` column
     /// of `safeteach sweep`'s runs.csv; parameters and sensor noise). Without: the seed of the
     /// random streams (sensor noise) [default: the scenario's].
@@ -214,7 +215,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
     }
     if let Some(f) = args.form {
-        sc.file.controller.form = f.into();
+        sc.file.controller.form = f;
     }
     let out = args
         .out

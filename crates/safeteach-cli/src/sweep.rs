@@ -6,13 +6,13 @@
 //! Exit status: 0; 2 for a bad scenario, bad options or an unwritable output directory; 1 with
 //! `--check` when the exact form has a violation.
 
-use crate::common::{self, Form};
+use crate::common::{self, FormParser};
 use crate::runtime_failure;
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
 use safeteach::DynamicsForm;
 use safeteach_sim::scenario::Scenario;
-use safeteach_sim::sweep::{form_name, sweep, write_outputs, SweepOptions, SweepResult};
+use safeteach_sim::sweep::{sweep, write_outputs, SweepOptions, SweepResult};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -50,12 +50,12 @@ pub struct Args {
     /// Dynamics forms, comma-separated.
     #[arg(
         long,
-        value_enum,
+        value_parser = FormParser,
         value_delimiter = ',',
         value_name = "FORMS",
         default_value = "exact"
     )]
-    pub forms: Vec<Form>,
+    pub forms: Vec<DynamicsForm>,
     /// Simulated time of every run (s) [default: the scenario's duration].
     #[arg(long, value_name = "T")]
     pub duration: Option<f64>,
@@ -100,7 +100,7 @@ pub fn table(res: &SweepResult) -> String {
     for f in res.stats() {
         s += &format!(
             "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
-            form_name(f.form),
+            f.form.as_str(),
             f.runs,
             f.violations,
             pct(f.rate),
@@ -124,9 +124,8 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let mut forms: Vec<DynamicsForm> = Vec::new();
     for f in &args.forms {
-        let f = DynamicsForm::from(*f);
-        if !forms.contains(&f) {
-            forms.push(f);
+        if !forms.contains(f) {
+            forms.push(*f);
         }
     }
     if args.check && !forms.contains(&DynamicsForm::Exact) {
@@ -170,7 +169,7 @@ pub fn run(args: &Args) -> Result<()> {
         if f.effort_limit_runs > 0 || f.torque_rate_runs > 0 || f.fault_runs > 0 {
             println!(
                 "{}: {} runs above the effort limits (max |τ|/τ_max {:.2}), {} above the torque-rate limit (max {:.0} Nm/s), {} with a fault",
-                form_name(f.form),
+                f.form.as_str(),
                 f.effort_limit_runs,
                 f.max_effort_ratio,
                 f.torque_rate_runs,

@@ -90,7 +90,10 @@ fn main() {
             .iter()
             .map(|s| s.record.tank_energy)
             .fold(f64::INFINITY, f64::min);
-        let flags: u32 = r.samples.iter().fold(0, |a, s| a | s.record.flags.0);
+        let flags = r
+            .samples
+            .iter()
+            .fold(safeteach::StepFlags::default(), |a, s| a | s.record.flags);
         let rate = r
             .samples
             .iter()
@@ -107,7 +110,7 @@ fn main() {
             rate,
             kmax,
             tank_min,
-            safeteach::StepFlags(flags).names(),
+            flags,
             r.wall_s
         );
         let _ = tng;

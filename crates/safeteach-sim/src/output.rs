@@ -16,7 +16,8 @@ use crate::scenario::Scenario;
 use nalgebra::Vector3;
 use safeteach::barrier::sphere::barrier_value;
 use safeteach::{
-    ControllerError, DynamicsForm, Obstacle, Settings, StepFlags, StepStatus, MAX_OBSTACLES,
+    ControllerError, DynamicsForm, Obstacle, Settings, StepFlag, StepFlags, StepStatus,
+    MAX_OBSTACLES,
 };
 use safeteach_dynamics::{forward_kinematics_velocity, Data, Model};
 use serde_json::{json, Map, Value};
@@ -346,8 +347,8 @@ fn write_log<W: Write>(w: &mut W, sim: &Simulation) -> std::io::Result<()> {
             w,
             ",{},{},{},{},{}",
             u8::from(r.active()),
-            r.status.name(),
-            r.flags.names(),
+            r.status.as_str(),
+            r.flags,
             r.qp_time_ns,
             s.step_ns
         )?;
@@ -475,19 +476,17 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Value {
         .fold(0.0, f64::max);
     let effort_steps = s
         .iter()
-        .filter(|x| x.record.flags.has(StepFlags::EFFORT_LIMIT))
+        .filter(|x| x.record.flags.contains(StepFlag::EffortLimit))
         .count();
     let qp_ns = percentiles(s.iter().map(|x| x.record.qp_time_ns).collect());
     let step_ns = percentiles(s.iter().map(|x| x.step_ns).collect());
-    let flags = StepFlags(s.iter().fold(0, |a, x| a | x.record.flags.0));
-    let flags_seen: Vec<String> = if flags.0 == 0 {
-        Vec::new()
-    } else {
-        flags.names().split('|').map(String::from).collect()
-    };
+    let flags = s
+        .iter()
+        .fold(StepFlags::default(), |a, x| a | x.record.flags);
+    let flags_seen: Vec<String> = flags.iter().map(|f| f.as_str().to_string()).collect();
     let mut statuses: BTreeMap<&str, usize> = BTreeMap::new();
     for x in s {
-        *statuses.entry(x.record.status.name()).or_default() += 1;
+        *statuses.entry(x.record.status.as_str()).or_default() += 1;
     }
 
     // Verdict `safe`.
@@ -521,7 +520,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Value {
         unsafe_reasons.push(format!(
             "step at t = {:.3} s ended in status {}",
             time_of(k),
-            s[k].record.status.name()
+            s[k].record.status.as_str()
         ));
     }
     if let Some(k) = sim.guided.plant_failure {
@@ -561,9 +560,9 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Value {
     let below = s
         .iter()
         .position(|x| x.record.tank_energy < delta - TANK_TOLERANCE_J);
-    let flagged = |flag: u32| {
-        let first = s.iter().position(|x| x.record.flags.has(flag));
-        let count = s.iter().filter(|x| x.record.flags.has(flag)).count();
+    let flagged = |flag: StepFlag| {
+        let first = s.iter().position(|x| x.record.flags.contains(flag));
+        let count = s.iter().filter(|x| x.record.flags.contains(flag)).count();
         first.map(|k| (k, count))
     };
     let mut passive_reasons = Vec::new();
@@ -576,12 +575,12 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Value {
     }
     for (flag, name, what) in [
         (
-            StepFlags::TANK_LIMIT,
+            StepFlag::TankLimit,
             "tank_limit",
             "the tank could not pay for the stiffness variation",
         ),
         (
-            StepFlags::DECOMPOSITION_FAILED,
+            StepFlag::DecompositionFailed,
             "decomposition_failed",
             "no passive stiffness/damping variation explained the correction",
         ),
@@ -837,7 +836,7 @@ target = { obstacle = 0 }
         assert_eq!(row[1].parse::<f64>().unwrap(), s.q[0]);
         assert_eq!(row[97].parse::<f64>().unwrap(), s.record.fext_hat[5]);
         assert_eq!(row[98], if s.record.active() { "1" } else { "0" });
-        assert_eq!(row[99], s.record.status.name());
+        assert_eq!(row[99], s.record.status.as_str());
         assert_eq!(row[101].parse::<u32>().unwrap(), s.record.qp_time_ns);
         let _ = std::fs::remove_dir_all(&dir);
 
@@ -934,7 +933,7 @@ target = { obstacle = 0 }
         sim.guided.samples[200]
             .record
             .flags
-            .set(StepFlags::TANK_LIMIT);
+            .insert(StepFlag::TankLimit);
         let v = summary(&sim, &sc);
         assert_eq!(v["safe"]["value"], false);
         let r = v["safe"]["reason"].as_str().unwrap();

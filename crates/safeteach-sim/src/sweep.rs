@@ -55,7 +55,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use safeteach::barrier::sphere::barrier_value;
-use safeteach::{DynamicsForm, FaultReason, Obstacle, StepFlags, StepStatus};
+use safeteach::{DynamicsForm, Obstacle, StepFlag, StepFlags, StepStatus};
 use safeteach_dynamics::{forward_kinematics_velocity, Data};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -830,27 +830,6 @@ pub fn run_seed(base: u64, i: u64) -> u64 {
 // Running a sweep
 // -------------------------------------------------------------------------------------------------
 
-/// The short name of a dynamics form (as in scenario files).
-pub fn form_name(f: DynamicsForm) -> &'static str {
-    match f {
-        DynamicsForm::Exact => "exact",
-        DynamicsForm::Exact6 => "exact6",
-        DynamicsForm::Paper => "paper",
-        DynamicsForm::Kinematic => "kinematic",
-    }
-}
-
-/// Parses a form name.
-pub fn parse_form(s: &str) -> Option<DynamicsForm> {
-    match s.trim() {
-        "exact" => Some(DynamicsForm::Exact),
-        "exact6" => Some(DynamicsForm::Exact6),
-        "paper" => Some(DynamicsForm::Paper),
-        "kinematic" => Some(DynamicsForm::Kinematic),
-        _ => None,
-    }
-}
-
 /// Options of a sweep.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SweepOptions {
@@ -864,39 +843,13 @@ pub struct SweepOptions {
     pub duration: Option<f64>,
 }
 
-const STATUS_NAMES: [&str; 9] = [
-    "nominal",
-    "constrained",
-    "fault:non_finite_input",
-    "fault:outside_joint_limits",
-    "fault:singular_jacobian",
-    "fault:mass_matrix",
-    "fault:non_finite_torque",
-    "fault:qp",
-    "fault:implausible_input",
-];
-
-fn status_bit(s: StepStatus) -> u32 {
-    1 << match s {
-        StepStatus::Nominal => 0,
-        StepStatus::Constrained => 1,
-        StepStatus::Fault(FaultReason::NonFiniteInput) => 2,
-        StepStatus::Fault(FaultReason::OutsideJointLimits) => 3,
-        StepStatus::Fault(FaultReason::SingularJacobian) => 4,
-        StepStatus::Fault(FaultReason::MassMatrix) => 5,
-        StepStatus::Fault(FaultReason::NonFiniteTorque) => 6,
-        StepStatus::Fault(FaultReason::Qp) => 7,
-        StepStatus::Fault(FaultReason::ImplausibleInput) => 8,
-    }
-}
-
 /// `|`-separated names of the statuses in a bit set of [`RunRow::statuses`].
 pub fn status_names(bits: u32) -> String {
-    STATUS_NAMES
+    StepStatus::ALL
         .iter()
         .enumerate()
         .filter(|(i, _)| bits & (1 << i) != 0)
-        .map(|(_, n)| *n)
+        .map(|(_, s)| s.as_str())
         .collect::<Vec<_>>()
         .join("|")
 }
@@ -1092,11 +1045,12 @@ pub fn measure(
             }
         }
         c.max_torque_rate = c.max_torque_rate.max(rec.max_torque_rate);
-        if rec.flags.has(StepFlags::EFFORT_LIMIT) {
+        if rec.flags.contains(StepFlag::EffortLimit) {
             c.effort_limit_steps += 1;
         }
-        c.statuses |= status_bit(rec.status);
-        c.flags.set(rec.flags.0);
+        let status = StepStatus::ALL.iter().position(|x| *x == rec.status);
+        c.statuses |= 1 << status.unwrap_or(0);
+        c.flags |= rec.flags;
     }
     c.violation = c.min_margin < -VIOLATION_TOLERANCE_M
         || c.min_margin.is_nan()
@@ -1127,7 +1081,7 @@ pub struct RunRowCore {
     pub max_torque_rate: f64,
     /// Steps flagged `effort_limit`.
     pub effort_limit_steps: usize,
-    /// Bit set of the statuses seen ([`status_names`]).
+    /// Bit set of the statuses seen: bit `i` is `StepStatus::ALL[i]` ([`status_names`]).
     pub statuses: u32,
     /// Union of the flags seen.
     pub flags: StepFlags,
@@ -1191,7 +1145,7 @@ pub fn sweep(
                     let mut measured = measure(&sc, form).map_err(|e| SweepError::Controller {
                         index: i,
                         seed,
-                        form: form_name(form),
+                        form: form.as_str(),
                         reason: e.to_string(),
                     })?;
                     measured.wall_s = t0.elapsed().as_secs_f64();
@@ -1429,10 +1383,10 @@ impl SweepResult {
                     max_torque_rate: rows.iter().map(|r| r.max_torque_rate).fold(0.0, f64::max),
                     torque_rate_runs: rows
                         .iter()
-                        .filter(|r| r.flags.has(StepFlags::TORQUE_RATE_LIMIT))
+                        .filter(|r| r.flags.contains(StepFlag::TorqueRateLimit))
                         .count(),
                     fault_runs: rows.iter().filter(|r| r.statuses & fault_bits != 0).count(),
-                    flags: StepFlags(rows.iter().fold(0, |a, r| a | r.flags.0)),
+                    flags: rows.iter().fold(StepFlags::default(), |a, r| a | r.flags),
                     worst,
                 }
             })
@@ -1500,7 +1454,7 @@ impl SweepResult {
             let mut cols = vec![
                 r.index.to_string(),
                 r.seed.to_string(),
-                form_name(r.form).to_string(),
+                r.form.as_str().to_string(),
                 u8::from(r.violation).to_string(),
                 num(r.min_margin),
                 num(r.min_margin_time),
@@ -1514,7 +1468,7 @@ impl SweepResult {
                 r.plant_failure.map_or(String::new(), |k| k.to_string()),
                 u8::from(r.non_finite_command).to_string(),
                 status_names(r.statuses),
-                r.flags.names(),
+                r.flags.to_string(),
                 format!("{:.4}", r.wall_s),
             ];
             cols.extend(r.params.iter().map(|x| num(*x)));
@@ -1542,13 +1496,13 @@ impl SweepResult {
                             "min_h": fin(r.min_h),
                             "violation": r.violation,
                             "max_abs_tau_nm": fin(r.max_tau),
-                            "flags": r.flags.names(),
+                            "flags": r.flags.to_string(),
                             "replay": replay_name(r),
                         })
                     })
                     .collect();
                 json!({
-                    "form": form_name(s.form),
+                    "form": s.form.as_str(),
                     "runs": s.runs,
                     "violations": s.violations,
                     "violation_rate": fin(s.rate),
@@ -1560,7 +1514,7 @@ impl SweepResult {
                     "max_abs_tau_rate_nm_s": fin(s.max_torque_rate),
                     "torque_rate_limit_runs": s.torque_rate_runs,
                     "fault_runs": s.fault_runs,
-                    "flags_seen": s.flags.names(),
+                    "flags_seen": s.flags.to_string(),
                     "worst": worst,
                 })
             })
@@ -1582,7 +1536,7 @@ impl SweepResult {
             "forms": forms,
             "invalid_draws": self.invalid.iter().map(|d| json!({"index": d.index, "seed": d.seed, "reason": d.reason})).collect::<Vec<_>>(),
             "violation_definition": format!("a step with ‖Δρ‖ < D_s − {} mm (true plant state), a non-finite command, or a plant failure", VIOLATION_TOLERANCE_M * 1e3),
-            "spearman_with_min_margin": { "form": form_name(first), "parameters": corr },
+            "spearman_with_min_margin": { "form": first.as_str(), "parameters": corr },
             "throughput_runs_per_s": self.throughput(),
             "wall_s": self.wall_s,
             "threads": self.threads,
@@ -1613,7 +1567,7 @@ fn fin(x: f64) -> Value {
 
 /// File name of the replay scenario of a run (under `replay/` of the output directory).
 pub fn replay_name(r: &RunRow) -> String {
-    format!("replay/{}-seed-{}.toml", form_name(r.form), r.seed)
+    format!("replay/{}-seed-{}.toml", r.form.as_str(), r.seed)
 }
 
 /// Writes `runs.csv`, `sweep.json`, the scenarios of the worst runs, of the violating runs and of
@@ -1676,7 +1630,7 @@ pub fn write_outputs(
             r.index,
             r.seed,
             res.scenario,
-            form_name(r.form),
+            r.form.as_str(),
             r.min_margin,
             r.min_margin_time,
             if r.violation { ", VIOLATION" } else { "" },

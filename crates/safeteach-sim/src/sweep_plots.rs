@@ -7,7 +7,7 @@
 //! | `margin_vs_parameters.{png,svg}` | min margin against the three drawn parameters with the largest absolute Spearman rank correlation with it (over the runs of the first form), one colour per form |
 
 use crate::figures::{ensure_font, FigureError, FONT};
-use crate::sweep::{form_name, SweepResult, VIOLATION_TOLERANCE_M};
+use crate::sweep::{SweepResult, VIOLATION_TOLERANCE_M};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -100,7 +100,7 @@ impl PlotData {
                     .map(|r| r.min_margin * 1e3)
                     .filter(|x| x.is_finite())
                     .collect();
-                (form_name(f).to_string(), m)
+                (f.as_str().to_string(), m)
             })
             .collect();
         let first = res.options.forms[0];
@@ -134,7 +134,7 @@ impl PlotData {
             scenario: res.scenario.clone(),
             forms,
             params,
-            first_form: form_name(first).to_string(),
+            first_form: first.as_str().to_string(),
             runs: res.options.runs,
         }
     }

@@ -7,7 +7,7 @@ use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
 use crate::pose_error::pose_error;
 use crate::qp::{QpStatus, QpWorkspace};
 use crate::settings::{DynamicsForm, Obstacle, Settings};
-use crate::status::{FaultReason, QpRecord, StepFlags, StepStatus};
+use crate::status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 use crate::tank::{dissipated_power, stiffness_power, Tank, TankUpdate};
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::ControllerError;
@@ -375,12 +375,12 @@ impl<const N: usize> Controller<N> {
         if let Some(prev) = self.prev_tau {
             rec.max_torque_rate = (tau - prev).amax() / dt;
             if rec.max_torque_rate > self.settings.torque_rate_limit {
-                rec.flags.set(StepFlags::TORQUE_RATE_LIMIT);
+                rec.flags.insert(StepFlag::TorqueRateLimit);
             }
         }
         let eff = self.model.limits().effort;
         if (0..N).any(|i| tau[i].abs() > eff[i]) {
-            rec.flags.set(StepFlags::EFFORT_LIMIT);
+            rec.flags.insert(StepFlag::EffortLimit);
         }
         self.prev_tau = Some(tau);
         self.prev_time = Some(input.time);
@@ -445,16 +445,16 @@ impl<const N: usize> Controller<N> {
                     None => hi = mid,
                 }
             }
-            flags.set(StepFlags::DAMPING_INCREASED);
+            flags.insert(StepFlag::DampingIncreased);
             return best;
         }
         if let Some(mut b) = full {
             // Stiffness explains Δu but the tank cannot pay and damping cannot help.
-            flags.set(StepFlags::TANK_LIMIT);
+            flags.insert(StepFlag::TankLimit);
             b.update.energy = b.update.energy.max(self.tank.lower_bound());
             return b;
         }
-        flags.set(StepFlags::DECOMPOSITION_FAILED);
+        flags.insert(StepFlag::DecompositionFailed);
         let k_prime = self.k;
         let alpha = choose_alpha(&k_prime, &self.d, &mxi, self.k_c, ndxi, s.alpha_fraction);
         let p_d = dissipated_power(xid, dxi, alpha, &self.d);
@@ -478,7 +478,7 @@ impl<const N: usize> Controller<N> {
         let dt = s.dt;
         match self.prev_time {
             Some(t0) if ((input.time - t0) - dt).abs() <= 0.5 * dt => {}
-            Some(_) => rec.flags.set(StepFlags::TIME_IRREGULAR),
+            Some(_) => rec.flags.insert(StepFlag::TimeIrregular),
             None => {}
         }
         if !Self::input_finite(input) {
@@ -508,7 +508,7 @@ impl<const N: usize> Controller<N> {
         if self.data.jacobian_condition
             > ILL_CONDITIONED.min(self.settings.max_jacobian_condition) * 0.1
         {
-            rec.flags.set(StepFlags::ILL_CONDITIONED);
+            rec.flags.insert(StepFlag::IllConditioned);
         }
         let d = &self.data;
         let xid = d.tool_velocity;
@@ -582,14 +582,14 @@ impl<const N: usize> Controller<N> {
             rec.a_cbf[i] = row.a;
             rec.b_cbf[i] = row.b;
             if row.at_boundary {
-                rec.flags.set(StepFlags::AT_BOUNDARY);
+                rec.flags.insert(StepFlag::AtBoundary);
             }
             if row.h < 0.0 {
-                rec.flags.set(StepFlags::UNSAFE);
+                rec.flags.insert(StepFlag::Unsafe);
             }
         }
-        if self.unsafe_since_start && rec.flags.has(StepFlags::UNSAFE) {
-            rec.flags.set(StepFlags::STARTED_UNSAFE);
+        if self.unsafe_since_start && rec.flags.contains(StepFlag::Unsafe) {
+            rec.flags.insert(StepFlag::StartedUnsafe);
         } else {
             self.unsafe_since_start = false;
         }
@@ -621,7 +621,7 @@ impl<const N: usize> Controller<N> {
             QpStatus::Infeasible => {
                 // Enforce the most critical constraint alone (its row is never infeasible: a
                 // sphere's row is non-zero away from the centre).
-                rec.flags.set(StepFlags::QP_INFEASIBLE);
+                rec.flags.insert(StepFlag::QpInfeasible);
                 let worst = (0..m)
                     .min_by(|&a, &b| rec.h[a].total_cmp(&rec.h[b]))
                     .unwrap_or(0);

@@ -41,3 +41,32 @@ pub enum ControllerError {
         dof: usize,
     },
 }
+
+/// A name that none of an enum's values has (parsing a form, status or flag by name).
+#[derive(Debug, Error, Clone, PartialEq, Eq)]
+#[error("unknown {kind} `{value}`; expected one of: {}", accepted.join(", "))]
+pub struct UnknownName {
+    /// What was parsed, e.g. `dynamics form`.
+    pub kind: &'static str,
+    /// The rejected text.
+    pub value: String,
+    /// The accepted names, in the enum's `ALL` order.
+    pub accepted: Vec<&'static str>,
+}
+
+/// The value of `all` whose `name` is `s`, or an [`UnknownName`] listing the accepted names.
+pub(crate) fn parse_name<T: Copy>(
+    kind: &'static str,
+    s: &str,
+    all: &[T],
+    name: impl Fn(T) -> &'static str,
+) -> Result<T, UnknownName> {
+    all.iter()
+        .copied()
+        .find(|&x| name(x) == s)
+        .ok_or_else(|| UnknownName {
+            kind,
+            value: s.to_string(),
+            accepted: all.iter().map(|&x| name(x)).collect(),
+        })
+}

@@ -26,6 +26,6 @@ pub use controller::{
     Command, Controller, ExternalEstimate, Reference, StepInput, StepRecord, MAX_OBSTACLES,
     QP_CAPACITY,
 };
-pub use error::ControllerError;
+pub use error::{ControllerError, UnknownName};
 pub use settings::{DynamicsForm, Obstacle, Settings, Sphere, TankSettings};
-pub use status::{FaultReason, StepFlags, StepStatus};
+pub use status::{FaultReason, StepFlag, StepFlags, StepStatus};

@@ -22,6 +22,38 @@ pub enum DynamicsForm {
     Kinematic,
 }
 
+impl DynamicsForm {
+    /// Every form, in declaration order.
+    pub const ALL: [DynamicsForm; 4] = [
+        DynamicsForm::Exact,
+        DynamicsForm::Exact6,
+        DynamicsForm::Paper,
+        DynamicsForm::Kinematic,
+    ];
+
+    /// The form's name, as in scenario files (its serde name) and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DynamicsForm::Exact => "exact",
+            DynamicsForm::Exact6 => "exact6",
+            DynamicsForm::Paper => "paper",
+            DynamicsForm::Kinematic => "kinematic",
+        }
+    }
+
+    /// One line on what the form predicts (for help texts).
+    pub fn description(self) -> &'static str {
+        match self {
+            DynamicsForm::Exact => "Exact operational-space rows; only the force is corrected",
+            DynamicsForm::Exact6 => "Exact rows, all six components of the command corrected",
+            DynamicsForm::Paper => "The paper's 3×3 blocks Φ, Γ of (35)–(36)",
+            DynamicsForm::Kinematic => "A point-mass (kinematic) braking barrier",
+        }
+    }
+}
+
+crate::status::named!(DynamicsForm, "dynamics form");
+
 /// The energy tank of eqs. (8)–(10).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -301,5 +333,26 @@ impl Obstacle {
                 Ok(())
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::de::{value::StrDeserializer, IntoDeserializer};
+
+    /// The serde name (scenario files) and `as_str` (logs, command line) are the same name.
+    #[test]
+    fn form_names_are_the_serde_names() {
+        for f in DynamicsForm::ALL {
+            let de: StrDeserializer<'_, serde::de::value::Error> = f.as_str().into_deserializer();
+            assert_eq!(DynamicsForm::deserialize(de), Ok(f));
+            assert_eq!(f.as_str().parse::<DynamicsForm>(), Ok(f));
+        }
+        let e = "exact7".parse::<DynamicsForm>().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "unknown dynamics form `exact7`; expected one of: exact, exact6, paper, kinematic"
+        );
     }
 }

@@ -1,9 +1,12 @@
 //! What a step reports: a status and flags, in a `Copy` record.
 
+use crate::error::UnknownName;
 use crate::qp::QpStatus;
+use std::fmt;
+use std::str::FromStr;
 
 /// Why a step fell back to the safe command.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum FaultReason {
     /// A non-finite number in the input (q, q̇, τ̂_ext, the reference or the time).
     NonFiniteInput,
@@ -15,17 +18,51 @@ pub enum FaultReason {
     MassMatrix,
     /// The computed torque was not finite.
     NonFiniteTorque,
+    /// The QP returned invalid input or hit its iteration bound.
+    Qp,
     /// A finite but implausible input: `q̇` beyond `max_velocity_factor` times the velocity
     /// limits, an external-force estimate whose joint torques exceed `max_external_factor` times
     /// the effort limits, or a reference farther than `max_reference_distance` from the tool or
     /// faster than `max_reference_speed`.
     ImplausibleInput,
-    /// The QP returned invalid input or hit its iteration bound.
-    Qp,
+}
+
+/// Prefix of a fault's status name (`fault:qp`).
+const FAULT_PREFIX: &str = "fault:";
+
+impl FaultReason {
+    /// Every reason, in declaration order.
+    pub const ALL: [FaultReason; 7] = [
+        FaultReason::NonFiniteInput,
+        FaultReason::OutsideJointLimits,
+        FaultReason::SingularJacobian,
+        FaultReason::MassMatrix,
+        FaultReason::NonFiniteTorque,
+        FaultReason::Qp,
+        FaultReason::ImplausibleInput,
+    ];
+
+    /// The reason's name, e.g. `non_finite_input`.
+    pub fn as_str(self) -> &'static str {
+        &self.status_str()[FAULT_PREFIX.len()..]
+    }
+
+    /// The name of `StepStatus::Fault(self)`, e.g. `fault:non_finite_input` (as in log.csv).
+    fn status_str(self) -> &'static str {
+        match self {
+            FaultReason::NonFiniteInput => "fault:non_finite_input",
+            FaultReason::OutsideJointLimits => "fault:outside_joint_limits",
+            FaultReason::SingularJacobian => "fault:singular_jacobian",
+            FaultReason::MassMatrix => "fault:mass_matrix",
+            FaultReason::NonFiniteTorque => "fault:non_finite_torque",
+            FaultReason::Qp => "fault:qp",
+            FaultReason::ImplausibleInput => "fault:implausible_input",
+        }
+    }
 }
 
 /// Outcome of one step.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum StepStatus {
     /// The nominal impedance was sent unchanged (no constraint active).
     Nominal,
@@ -37,84 +74,199 @@ pub enum StepStatus {
 }
 
 impl StepStatus {
-    /// A short name for logs.
-    pub fn name(&self) -> &'static str {
+    /// Every status: `Nominal`, `Constrained`, then the faults in [`FaultReason::ALL`] order.
+    pub const ALL: [StepStatus; 9] = [
+        StepStatus::Nominal,
+        StepStatus::Constrained,
+        StepStatus::Fault(FaultReason::ALL[0]),
+        StepStatus::Fault(FaultReason::ALL[1]),
+        StepStatus::Fault(FaultReason::ALL[2]),
+        StepStatus::Fault(FaultReason::ALL[3]),
+        StepStatus::Fault(FaultReason::ALL[4]),
+        StepStatus::Fault(FaultReason::ALL[5]),
+        StepStatus::Fault(FaultReason::ALL[6]),
+    ];
+
+    /// The status's name in logs: `nominal`, `constrained`, `fault:<reason>`.
+    pub fn as_str(self) -> &'static str {
         match self {
             StepStatus::Nominal => "nominal",
             StepStatus::Constrained => "constrained",
-            StepStatus::Fault(FaultReason::NonFiniteInput) => "fault:non_finite_input",
-            StepStatus::Fault(FaultReason::OutsideJointLimits) => "fault:outside_joint_limits",
-            StepStatus::Fault(FaultReason::SingularJacobian) => "fault:singular_jacobian",
-            StepStatus::Fault(FaultReason::MassMatrix) => "fault:mass_matrix",
-            StepStatus::Fault(FaultReason::NonFiniteTorque) => "fault:non_finite_torque",
-            StepStatus::Fault(FaultReason::ImplausibleInput) => "fault:implausible_input",
-            StepStatus::Fault(FaultReason::Qp) => "fault:qp",
+            StepStatus::Fault(r) => r.status_str(),
         }
     }
 }
 
-/// Conditions reported alongside the status (several may hold at once).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-pub struct StepFlags(pub u32);
-
-impl StepFlags {
+/// A condition reported alongside the status (several may hold at once, see [`StepFlags`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum StepFlag {
     /// The tool is at or inside the safety distance of an obstacle (`‖Δρ‖ ≤ D_s`).
-    pub const AT_BOUNDARY: u32 = 1 << 0;
+    AtBoundary,
     /// Some barrier value is negative (the state is outside the safe set).
-    pub const UNSAFE: u32 = 1 << 1;
+    Unsafe,
     /// The constraints contradict each other; the most critical one alone was enforced.
-    pub const QP_INFEASIBLE: u32 = 1 << 2;
+    QpInfeasible,
     /// No stiffness/damping variation with `K', D' ≻ 0` explains the correction (51).
-    pub const DECOMPOSITION_FAILED: u32 = 1 << 3;
+    DecompositionFailed,
     /// The tank could not pay for the stiffness variation: the booking was capped at `δ`
     /// and passivity is not certified for this step.
-    pub const TANK_LIMIT: u32 = 1 << 4;
+    TankLimit,
     /// The damping was increased to keep the tank above `δ` (65)–(67).
-    pub const DAMPING_INCREASED: u32 = 1 << 5;
+    DampingIncreased,
     /// `|τ|` exceeds the model's effort limits.
-    pub const EFFORT_LIMIT: u32 = 1 << 6;
+    EffortLimit,
     /// `|τ̇|` exceeds the torque-rate limit.
-    pub const TORQUE_RATE_LIMIT: u32 = 1 << 7;
+    TorqueRateLimit,
     /// The Jacobian is ill-conditioned (but below the fault threshold).
-    pub const ILL_CONDITIONED: u32 = 1 << 8;
+    IllConditioned,
     /// The step's time did not advance by one control period since the previous step.
-    pub const TIME_IRREGULAR: u32 = 1 << 9;
+    TimeIrregular,
     /// The run started outside the safe set and has not reached it yet (set from the first step
     /// while `h < 0` without interruption).
-    pub const STARTED_UNSAFE: u32 = 1 << 10;
+    StartedUnsafe,
+}
 
-    /// Whether `flag` is set.
-    pub fn has(&self, flag: u32) -> bool {
-        self.0 & flag != 0
+impl StepFlag {
+    /// Every flag, in declaration order (the order of [`StepFlags`]' `Display`).
+    pub const ALL: [StepFlag; 11] = [
+        StepFlag::AtBoundary,
+        StepFlag::Unsafe,
+        StepFlag::QpInfeasible,
+        StepFlag::DecompositionFailed,
+        StepFlag::TankLimit,
+        StepFlag::DampingIncreased,
+        StepFlag::EffortLimit,
+        StepFlag::TorqueRateLimit,
+        StepFlag::IllConditioned,
+        StepFlag::TimeIrregular,
+        StepFlag::StartedUnsafe,
+    ];
+
+    /// The flag's name in logs, e.g. `at_boundary`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StepFlag::AtBoundary => "at_boundary",
+            StepFlag::Unsafe => "unsafe",
+            StepFlag::QpInfeasible => "qp_infeasible",
+            StepFlag::DecompositionFailed => "decomposition_failed",
+            StepFlag::TankLimit => "tank_limit",
+            StepFlag::DampingIncreased => "damping_increased",
+            StepFlag::EffortLimit => "effort_limit",
+            StepFlag::TorqueRateLimit => "torque_rate_limit",
+            StepFlag::IllConditioned => "ill_conditioned",
+            StepFlag::TimeIrregular => "time_irregular",
+            StepFlag::StartedUnsafe => "started_unsafe",
+        }
     }
-    /// Sets `flag`.
-    pub fn set(&mut self, flag: u32) {
-        self.0 |= flag;
-    }
-    /// Names of the set flags, `|`-separated, for logs.
-    pub fn names(&self) -> String {
-        const NAMES: [&str; 11] = [
-            "at_boundary",
-            "unsafe",
-            "qp_infeasible",
-            "decomposition_failed",
-            "tank_limit",
-            "damping_increased",
-            "effort_limit",
-            "torque_rate_limit",
-            "ill_conditioned",
-            "time_irregular",
-            "started_unsafe",
-        ];
-        NAMES
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| self.0 & (1 << i) != 0)
-            .map(|(_, n)| *n)
-            .collect::<Vec<_>>()
-            .join("|")
+
+    fn bit(self) -> u16 {
+        1 << self as u16
     }
 }
+
+/// A set of [`StepFlag`]s (`Copy`, no allocation). `Display` writes the names `|`-separated
+/// in [`StepFlag::ALL`] order (empty for no flag), as in log.csv; `FromStr` reads that back.
+#[derive(Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct StepFlags(u16);
+
+impl StepFlags {
+    /// Whether `flag` is in the set.
+    pub fn contains(&self, flag: StepFlag) -> bool {
+        self.0 & flag.bit() != 0
+    }
+    /// Adds `flag`.
+    pub fn insert(&mut self, flag: StepFlag) {
+        self.0 |= flag.bit();
+    }
+    /// Removes `flag`.
+    pub fn remove(&mut self, flag: StepFlag) {
+        self.0 &= !flag.bit();
+    }
+    /// Whether no flag is set.
+    pub fn is_empty(&self) -> bool {
+        self.0 == 0
+    }
+    /// The flags in the set, in [`StepFlag::ALL`] order.
+    pub fn iter(&self) -> impl Iterator<Item = StepFlag> + '_ {
+        StepFlag::ALL.into_iter().filter(|f| self.contains(*f))
+    }
+}
+
+impl std::ops::BitOr for StepFlags {
+    type Output = StepFlags;
+    /// The union.
+    fn bitor(self, rhs: StepFlags) -> StepFlags {
+        StepFlags(self.0 | rhs.0)
+    }
+}
+
+impl std::ops::BitOrAssign for StepFlags {
+    fn bitor_assign(&mut self, rhs: StepFlags) {
+        self.0 |= rhs.0;
+    }
+}
+
+impl FromIterator<StepFlag> for StepFlags {
+    fn from_iter<I: IntoIterator<Item = StepFlag>>(iter: I) -> Self {
+        let mut s = StepFlags::default();
+        for f in iter {
+            s.insert(f);
+        }
+        s
+    }
+}
+
+impl fmt::Display for StepFlags {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, flag) in self.iter().enumerate() {
+            if i > 0 {
+                f.write_str("|")?;
+            }
+            f.write_str(flag.as_str())?;
+        }
+        Ok(())
+    }
+}
+
+impl fmt::Debug for StepFlags {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_set().entries(self.iter()).finish()
+    }
+}
+
+impl FromStr for StepFlags {
+    type Err = UnknownName;
+    /// Parses the `Display` form: names separated by `|`; the empty string is the empty set.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s.is_empty() {
+            return Ok(StepFlags::default());
+        }
+        s.split('|').map(str::parse::<StepFlag>).collect()
+    }
+}
+
+/// `Display` (the name) and `FromStr` (by name, an [`UnknownName`] otherwise) of a name-owning
+/// enum.
+macro_rules! named {
+    ($t:ty, $kind:literal) => {
+        impl ::std::fmt::Display for $t {
+            fn fmt(&self, f: &mut ::std::fmt::Formatter<'_>) -> ::std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+        impl ::std::str::FromStr for $t {
+            type Err = $crate::error::UnknownName;
+            fn from_str(s: &str) -> Result<Self, Self::Err> {
+                $crate::error::parse_name($kind, s, &<$t>::ALL, <$t>::as_str)
+            }
+        }
+    };
+}
+pub(crate) use named;
+
+named!(FaultReason, "fault reason");
+named!(StepStatus, "step status");
+named!(StepFlag, "step flag");
 
 /// The QP's outcome as kept in the record.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -129,4 +281,63 @@ pub struct QpRecord {
     pub iterations: usize,
     /// Largest KKT residual (stationarity, primal, complementarity).
     pub kkt: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every name parses back to its value, and a wrong name is refused with the list.
+    #[test]
+    fn names_round_trip() {
+        for x in FaultReason::ALL {
+            assert_eq!(x.as_str().parse::<FaultReason>(), Ok(x));
+        }
+        for x in StepStatus::ALL {
+            assert_eq!(x.as_str().parse::<StepStatus>(), Ok(x));
+        }
+        for x in StepFlag::ALL {
+            assert_eq!(x.as_str().parse::<StepFlag>(), Ok(x));
+        }
+        let e = "fault:nope".parse::<StepStatus>().unwrap_err();
+        assert_eq!(e.value, "fault:nope");
+        assert_eq!(e.accepted.len(), StepStatus::ALL.len());
+        assert!(e.to_string().contains("fault:qp"), "{e}");
+    }
+
+    /// `ALL` lists each value once (so that it is a complete, unambiguous name table).
+    #[test]
+    fn all_names_are_distinct() {
+        let names: std::collections::BTreeSet<_> =
+            StepStatus::ALL.iter().map(|s| s.as_str()).collect();
+        assert_eq!(names.len(), StepStatus::ALL.len());
+        let names: std::collections::BTreeSet<_> =
+            StepFlag::ALL.iter().map(|s| s.as_str()).collect();
+        assert_eq!(names.len(), StepFlag::ALL.len());
+        for (i, f) in StepFlag::ALL.iter().enumerate() {
+            assert_eq!(*f as usize, i, "ALL is in declaration order");
+        }
+    }
+
+    #[test]
+    fn flag_set_operations_and_display() {
+        let mut s = StepFlags::default();
+        assert!(s.is_empty() && s.to_string().is_empty());
+        s.insert(StepFlag::TankLimit);
+        s.insert(StepFlag::AtBoundary);
+        s.insert(StepFlag::StartedUnsafe);
+        assert!(s.contains(StepFlag::TankLimit) && !s.contains(StepFlag::Unsafe));
+        assert_eq!(s.to_string(), "at_boundary|tank_limit|started_unsafe");
+        assert_eq!(s.to_string().parse::<StepFlags>(), Ok(s));
+        s.remove(StepFlag::TankLimit);
+        assert_eq!(
+            s.iter().collect::<Vec<_>>(),
+            [StepFlag::AtBoundary, StepFlag::StartedUnsafe]
+        );
+        let all: StepFlags = StepFlag::ALL.into_iter().collect();
+        assert_eq!(all.to_string().parse::<StepFlags>(), Ok(all));
+        assert_eq!(all.iter().count(), StepFlag::ALL.len());
+        assert_eq!("".parse::<StepFlags>(), Ok(StepFlags::default()));
+        assert!("unsafe|bogus".parse::<StepFlags>().is_err());
+    }
 }

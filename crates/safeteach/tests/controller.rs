@@ -119,8 +119,8 @@ fn tank_never_below_delta_and_switches_as_specified() {
                     "σ at t = {}",
                     r.time
                 );
-                if !r.flags.has(StepFlags::TANK_LIMIT)
-                    && !r.flags.has(StepFlags::DECOMPOSITION_FAILED)
+                if !r.flags.contains(StepFlag::TankLimit)
+                    && !r.flags.contains(StepFlag::DecompositionFailed)
                 {
                     // (10) integrated over the period.
                     // (10) integrated over the period; refunds beyond T̄ are dropped.
@@ -172,7 +172,7 @@ fn compliance_variation_solves_51_and_stays_positive_definite() {
             |r, _| {
                 if r.active() {
                     active += 1;
-                    if r.flags.has(StepFlags::DECOMPOSITION_FAILED) {
+                    if r.flags.contains(StepFlag::DecompositionFailed) {
                         failed += 1;
                     } else {
                         let dk = r.k_prime - k;

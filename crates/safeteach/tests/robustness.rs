@@ -228,7 +228,7 @@ fn every_field_poisoned_with_every_value_gives_a_safe_command_and_recovers() {
                     huge_accepted.insert(field_name(field));
                 }
                 if field == 31 && v.is_finite() {
-                    assert!(cmd.record.flags.has(StepFlags::TIME_IRREGULAR), "{what}");
+                    assert!(cmd.record.flags.contains(StepFlag::TimeIrregular), "{what}");
                 }
                 // Recovery: the next valid input is handled normally.
                 for k in 4..6 {
@@ -237,7 +237,7 @@ fn every_field_poisoned_with_every_value_gives_a_safe_command_and_recovers() {
                     assert!(
                         !is_fault(c.record.status),
                         "{what}: no recovery, status {} at step {k}",
-                        c.record.status.name()
+                        c.record.status.as_str()
                     );
                 }
             }
@@ -316,7 +316,7 @@ proptest! {
         let (_, what) = poisoned_step(&mut ctrl, base, &poison);
         let c = ctrl.step(&valid_input(2.0 * DT, &mut g, wrench));
         check_command(&ctrl, &c, &format!("valid input after {what}"));
-        prop_assert!(!is_fault(c.record.status), "no recovery after {}: {}", what, c.record.status.name());
+        prop_assert!(!is_fault(c.record.status), "no recovery after {}: {}", what, c.record.status.as_str());
     }
 }
 
@@ -355,7 +355,7 @@ proptest! {
                 prop_assert!(
                     !is_fault(c.record.status),
                     "valid step {} (after a poisoned one: {}) gave {}",
-                    k, prev_poisoned, c.record.status.name()
+                    k, prev_poisoned, c.record.status.as_str()
                 );
                 prev_poisoned = false;
             }
@@ -573,21 +573,21 @@ fn run_started_inside(
             assert!(
                 !is_fault(r.status),
                 "{form:?}: {} at step {k}",
-                r.status.name()
+                r.status.as_str()
             );
             let (h, s) = (r.h[0], r.margin[0]);
             if k == 0 {
                 assert!((s + 0.02).abs() < 1e-12, "start margin {s}");
                 // "Started unsafe": both flags on the very first record.
                 assert!(
-                    r.flags.has(StepFlags::UNSAFE) && r.flags.has(StepFlags::AT_BOUNDARY),
+                    r.flags.contains(StepFlag::Unsafe) && r.flags.contains(StepFlag::AtBoundary),
                     "first record: {}",
-                    r.flags.names()
+                    r.flags.to_string()
                 );
             }
-            assert_eq!(r.flags.has(StepFlags::AT_BOUNDARY), s <= 0.0, "step {k}");
-            assert_eq!(r.flags.has(StepFlags::UNSAFE), h < 0.0, "step {k}");
-            assert!(!r.flags.has(StepFlags::EFFORT_LIMIT), "step {k}");
+            assert_eq!(r.flags.contains(StepFlag::AtBoundary), s <= 0.0, "step {k}");
+            assert_eq!(r.flags.contains(StepFlag::Unsafe), h < 0.0, "step {k}");
+            assert!(!r.flags.contains(StepFlag::EffortLimit), "step {k}");
             for i in 0..6 {
                 run.max_effort_ratio = run.max_effort_ratio.max(cmd.tau[i].abs() / eff[i]);
             }
@@ -764,13 +764,13 @@ fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<Joi
             assert!(
                 !is_fault(r.status),
                 "{what}: {} at cond {cond:e}",
-                r.status.name()
+                r.status.as_str()
             );
             assert_eq!(
-                r.flags.has(StepFlags::ILL_CONDITIONED),
+                r.flags.contains(StepFlag::IllConditioned),
                 cond > flag_above,
                 "{what}: cond {cond:e}, flags {}",
-                r.flags.names()
+                r.flags.to_string()
             );
             if cond > flag_above {
                 ill += 1;
@@ -836,7 +836,7 @@ fn state_sweeps_through_the_singularities_fault_or_flag_and_recover() {
         external: ExternalEstimate::JointTorque(JointVec::zeros()),
         reference: hold_start(),
     });
-    assert!(!is_fault(c.record.status) && !c.record.flags.has(StepFlags::ILL_CONDITIONED));
+    assert!(!is_fault(c.record.status) && !c.record.flags.contains(StepFlag::IllConditioned));
 }
 
 /// Closed loop: the reference is driven 0.8 m up, out of reach, over 2 s; the impedance
@@ -892,7 +892,7 @@ fn closed_loop_into_the_stretched_arm_singularity_faults_safely_and_recovers_by_
         |k, cmd, ctrl| {
             check_command(ctrl, cmd, &format!("step {k}"));
             let r = &cmd.record;
-            if r.flags.has(StepFlags::ILL_CONDITIONED) && first_ill.is_none() {
+            if r.flags.contains(StepFlag::IllConditioned) && first_ill.is_none() {
                 first_ill = Some(k);
             }
             if r.status == StepStatus::Fault(FaultReason::SingularJacobian) && first_fault.is_none()
@@ -981,15 +981,15 @@ fn a_tank_that_would_run_dry_never_goes_below_delta() {
             );
             assert_eq!(r.tank_energy, ctrl.tank_energy());
             for f in [
-                (StepFlags::DAMPING_INCREASED, "damping_increased"),
-                (StepFlags::TANK_LIMIT, "tank_limit"),
-                (StepFlags::DECOMPOSITION_FAILED, "decomposition_failed"),
+                StepFlag::DampingIncreased,
+                StepFlag::TankLimit,
+                StepFlag::DecompositionFailed,
             ] {
-                if r.flags.has(f.0) {
-                    *counts.entry(f.1).or_default() += 1;
+                if r.flags.contains(f) {
+                    *counts.entry(f.as_str()).or_default() += 1;
                 }
             }
-            *counts.entry(r.status.name()).or_default() += 1;
+            *counts.entry(r.status.as_str()).or_default() += 1;
             t_min = t_min.min(r.tank_energy);
             t_max = t_max.max(r.tank_energy);
             m_min = m_min.min(r.min_margin());
@@ -1037,9 +1037,9 @@ fn a_push_at_rest_on_a_dry_tank_reports_tank_limit() {
     check_command(&ctrl, &cmd, "500 N at rest");
     assert_eq!(cmd.record.status, StepStatus::Constrained);
     assert!(
-        cmd.record.flags.has(StepFlags::TANK_LIMIT),
+        cmd.record.flags.contains(StepFlag::TankLimit),
         "{}",
-        cmd.record.flags.names()
+        cmd.record.flags.to_string()
     );
     assert_eq!(ctrl.tank_energy(), 0.1);
 }
@@ -1066,9 +1066,9 @@ fn a_push_while_moving_on_a_dry_tank_increases_the_damping() {
     check_command(&ctrl, &cmd, "60 N while moving");
     assert_eq!(cmd.record.status, StepStatus::Constrained);
     assert!(
-        cmd.record.flags.has(StepFlags::DAMPING_INCREASED),
+        cmd.record.flags.contains(StepFlag::DampingIncreased),
         "{}",
-        cmd.record.flags.names()
+        cmd.record.flags.to_string()
     );
     assert!(cmd.record.stiffness_share < 1.0);
     assert!(ctrl.tank_energy() >= 0.1);
@@ -1168,14 +1168,14 @@ fn irregular_time_stamps_are_flagged_and_change_nothing_else() {
             let regular = ((t_b - prev_b) - DT).abs() <= 0.5 * DT;
             let irregular = k > 0 && !regular;
             assert_eq!(
-                cb.record.flags.has(StepFlags::TIME_IRREGULAR),
+                cb.record.flags.contains(StepFlag::TimeIrregular),
                 irregular,
                 "t = {t_b} after {prev_b}"
             );
             flagged += irregular as usize;
-            assert!(!ca.record.flags.has(StepFlags::TIME_IRREGULAR) || k == 0);
+            assert!(!ca.record.flags.contains(StepFlag::TimeIrregular) || k == 0);
             let mut rb = cb.record;
-            rb.flags.0 &= !StepFlags::TIME_IRREGULAR;
+            rb.flags.remove(StepFlag::TimeIrregular);
             rb.time = ca.record.time;
             rb.qp_time_ns = ca.record.qp_time_ns;
             assert_eq!(ca.tau, cb.tau, "t = {t_b}");
@@ -1194,7 +1194,7 @@ fn irregular_time_stamps_are_flagged_and_change_nothing_else() {
     );
     inp.time = 1.0;
     let c = b.step(&inp);
-    assert!(!is_fault(c.record.status) && c.record.flags.has(StepFlags::TIME_IRREGULAR));
+    assert!(!is_fault(c.record.status) && c.record.flags.contains(StepFlag::TimeIrregular));
 }
 
 /// `dt` = 0, negative, non-finite or above 0.1 s is rejected by `validate()` (and so by

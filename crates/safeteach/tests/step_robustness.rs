@@ -86,7 +86,7 @@ fn the_step_allocates_nothing() {
                 "{form:?}: the step allocated at t = {}",
                 inp.time
             );
-            statuses.insert(cmd.unwrap().record.status.name());
+            statuses.insert(cmd.unwrap().record.status.as_str());
         }
         assert!(
             statuses.contains("constrained")
