@@ -349,7 +349,7 @@ fn write_log<W: Write>(w: &mut W, sim: &Simulation) -> std::io::Result<()> {
             u8::from(r.active()),
             r.status.as_str(),
             r.flags,
-            r.qp_time_ns,
+            s.timing.qp_ns,
             s.step_ns
         )?;
     }
@@ -478,7 +478,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Value {
         .iter()
         .filter(|x| x.record.flags.contains(StepFlag::EffortLimit))
         .count();
-    let qp_ns = percentiles(s.iter().map(|x| x.record.qp_time_ns).collect());
+    let qp_ns = percentiles(s.iter().map(|x| x.timing.qp_ns).collect());
     let step_ns = percentiles(s.iter().map(|x| x.step_ns).collect());
     let flags = s
         .iter()
@@ -837,7 +837,7 @@ target = { obstacle = 0 }
         assert_eq!(row[97].parse::<f64>().unwrap(), s.record.fext_hat[5]);
         assert_eq!(row[98], if s.record.active() { "1" } else { "0" });
         assert_eq!(row[99], s.record.status.as_str());
-        assert_eq!(row[101].parse::<u32>().unwrap(), s.record.qp_time_ns);
+        assert_eq!(row[101].parse::<u32>().unwrap(), s.timing.qp_ns);
         let _ = std::fs::remove_dir_all(&dir);
 
         let v = summary(&sim, &sc);

@@ -6,7 +6,7 @@ use crate::scenario::Scenario;
 use crate::sensors::TorqueSensor;
 use nalgebra::Vector3;
 use safeteach::{
-    Controller, ControllerError, DynamicsForm, ExternalEstimate, StepInput, StepRecord,
+    Controller, ControllerError, DynamicsForm, ExternalEstimate, StepInput, StepRecord, StepTiming,
 };
 use safeteach_dynamics::{JointVec, Vec6};
 use std::time::Instant;
@@ -41,6 +41,8 @@ impl Default for RunOptions {
 pub struct Sample {
     /// The controller's record.
     pub record: StepRecord,
+    /// The controller's wall-clock measurements of the step.
+    pub timing: StepTiming,
     /// Joint positions (rad).
     pub q: JointVec<6>,
     /// Joint velocities (rad/s).
@@ -118,6 +120,7 @@ pub fn run(sc: &Scenario, opt: &RunOptions) -> Result<RunResult, ControllerError
         let tau_nominal = d.jacobian.tr_mul(&(rec.kd - rec.fext_hat + d.gxi));
         samples.push(Sample {
             record: rec,
+            timing: cmd.timing,
             q,
             qd,
             tau: cmd.tau,

@@ -91,11 +91,7 @@ fn drawn_scenario_written_to_toml_replays_identically() {
     for (x, y) in ra.samples.iter().zip(&rb.samples) {
         assert_eq!(x.tau, y.tau);
         assert_eq!(x.q, y.q);
-        // Everything but the QP's wall time.
-        let (mut rx, mut ry) = (x.record, y.record);
-        rx.qp_time_ns = 0;
-        ry.qp_time_ns = 0;
-        assert_eq!(rx, ry);
+        assert_eq!(x.record, y.record);
     }
     // The same seed draws the same scenario.
     assert_eq!(draw(&file, seed).unwrap().operator, a.file.operator);

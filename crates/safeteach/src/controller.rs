@@ -127,8 +127,6 @@ pub struct StepRecord {
     pub jacobian_condition: f64,
     /// Largest `|τᵢ − τᵢ,prev| / dt` (Nm/s), 0 on the first step.
     pub max_torque_rate: f64,
-    /// Wall time of the QP solve (ns), measured with the monotonic clock.
-    pub qp_time_ns: u32,
 }
 
 impl StepRecord {
@@ -174,7 +172,6 @@ impl StepRecord {
             lyapunov_h: 0.0,
             jacobian_condition: 0.0,
             max_torque_rate: 0.0,
-            qp_time_ns: 0,
         }
     }
 
@@ -207,8 +204,18 @@ pub struct Command<const N: usize> {
     pub tau: JointVec<N>,
     /// `τ − G(q)`: what a Franka robot takes (it adds gravity itself) (Nm). Always finite.
     pub tau_without_gravity: JointVec<N>,
-    /// The step's record.
+    /// The step's record (a function of the inputs alone: equal across runs).
     pub record: StepRecord,
+    /// Wall-clock measurements of the step, kept beside the record.
+    pub timing: StepTiming,
+}
+
+/// Wall-clock measurements of one step (they differ from run to run, unlike the record).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StepTiming {
+    /// Wall time of the QP solve (ns), measured with the monotonic clock; 0 when the step
+    /// ended before the QP.
+    pub qp_ns: u32,
 }
 
 /// One candidate split of `Δu` into `ΔK Δξ − ΔD ξ̇`, with what the tank would do with it.
@@ -244,6 +251,7 @@ pub struct Controller<const N: usize> {
     prev_tau: Option<JointVec<N>>,
     prev_time: Option<f64>,
     unsafe_since_start: bool,
+    timing: StepTiming,
 }
 
 impl<const N: usize> Controller<N> {
@@ -285,6 +293,7 @@ impl<const N: usize> Controller<N> {
             prev_tau: None,
             prev_time: None,
             unsafe_since_start: true,
+            timing: StepTiming::default(),
         })
     }
 
@@ -388,6 +397,7 @@ impl<const N: usize> Controller<N> {
             tau,
             tau_without_gravity: tau_ng,
             record: rec,
+            timing: self.timing,
         }
     }
 
@@ -474,6 +484,7 @@ impl<const N: usize> Controller<N> {
     /// One control step. Allocates nothing; never panics; the torque is always finite.
     pub fn step(&mut self, input: &StepInput<N>) -> Command<N> {
         let mut rec = StepRecord::empty(input.time);
+        self.timing = StepTiming::default();
         let s = &self.settings;
         let dt = s.dt;
         match self.prev_time {
@@ -598,7 +609,7 @@ impl<const N: usize> Controller<N> {
         let sol = self
             .qp
             .solve_warm(&kd, &self.rows_a[..m], &self.rows_b[..m]);
-        rec.qp_time_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
+        self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
         let kkt = sol
             .residuals
             .stationarity

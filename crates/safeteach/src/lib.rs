@@ -23,8 +23,8 @@ pub mod tank;
 pub mod variation;
 
 pub use controller::{
-    Command, Controller, ExternalEstimate, Reference, StepInput, StepRecord, MAX_OBSTACLES,
-    QP_CAPACITY,
+    Command, Controller, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming,
+    MAX_OBSTACLES, QP_CAPACITY,
 };
 pub use error::{ControllerError, UnknownName};
 pub use settings::{DynamicsForm, Obstacle, Settings, Sphere, TankSettings};

@@ -1177,7 +1177,6 @@ fn irregular_time_stamps_are_flagged_and_change_nothing_else() {
             let mut rb = cb.record;
             rb.flags.remove(StepFlag::TimeIrregular);
             rb.time = ca.record.time;
-            rb.qp_time_ns = ca.record.qp_time_ns;
             assert_eq!(ca.tau, cb.tau, "t = {t_b}");
             assert_eq!(ca.record, rb, "t = {t_b}");
             assert_eq!(a.tank_energy(), b.tank_energy());
