@@ -582,7 +582,7 @@ fn run_started_inside(
                 assert!(
                     r.flags.contains(StepFlag::Unsafe) && r.flags.contains(StepFlag::AtBoundary),
                     "first record: {}",
-                    r.flags.to_string()
+                    r.flags
                 );
             }
             assert_eq!(r.flags.contains(StepFlag::AtBoundary), s <= 0.0, "step {k}");
@@ -770,7 +770,7 @@ fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<Joi
                 r.flags.contains(StepFlag::IllConditioned),
                 cond > flag_above,
                 "{what}: cond {cond:e}, flags {}",
-                r.flags.to_string()
+                r.flags
             );
             if cond > flag_above {
                 ill += 1;
@@ -1039,7 +1039,7 @@ fn a_push_at_rest_on_a_dry_tank_reports_tank_limit() {
     assert!(
         cmd.record.flags.contains(StepFlag::TankLimit),
         "{}",
-        cmd.record.flags.to_string()
+        cmd.record.flags
     );
     assert_eq!(ctrl.tank_energy(), 0.1);
 }
@@ -1068,7 +1068,7 @@ fn a_push_while_moving_on_a_dry_tank_increases_the_damping() {
     assert!(
         cmd.record.flags.contains(StepFlag::DampingIncreased),
         "{}",
-        cmd.record.flags.to_string()
+        cmd.record.flags
     );
     assert!(cmd.record.stiffness_share < 1.0);
     assert!(ctrl.tank_energy() >= 0.1);
