@@ -7,7 +7,7 @@ use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
 use crate::pose_error::pose_error;
 use crate::qp::{QpStatus, QpWorkspace};
 use crate::settings::{DynamicsForm, Obstacle, Settings};
-use crate::status::{FaultReason, QpRecord, StepFlags, StepStatus};
+use crate::status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 use crate::tank::{dissipated_power, stiffness_power, Tank, TankUpdate};
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::ControllerError;
@@ -127,8 +127,6 @@ pub struct StepRecord {
     pub jacobian_condition: f64,
     /// Largest `|τᵢ − τᵢ,prev| / dt` (Nm/s), 0 on the first step.
     pub max_torque_rate: f64,
-    /// Wall time of the QP solve (ns), measured with the monotonic clock.
-    pub qp_time_ns: u32,
 }
 
 impl StepRecord {
@@ -174,7 +172,6 @@ impl StepRecord {
             lyapunov_h: 0.0,
             jacobian_condition: 0.0,
             max_torque_rate: 0.0,
-            qp_time_ns: 0,
         }
     }
 
@@ -207,8 +204,18 @@ pub struct Command<const N: usize> {
     pub tau: JointVec<N>,
     /// `τ − G(q)`: what a Franka robot takes (it adds gravity itself) (Nm). Always finite.
     pub tau_without_gravity: JointVec<N>,
-    /// The step's record.
+    /// The step's record (a function of the inputs alone: equal across runs).
     pub record: StepRecord,
+    /// Wall-clock measurements of the step, kept beside the record.
+    pub timing: StepTiming,
+}
+
+/// Wall-clock measurements of one step (they differ from run to run, unlike the record).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StepTiming {
+    /// Wall time of the QP solve (ns), measured with the monotonic clock; 0 when the step
+    /// ended before the QP.
+    pub qp_ns: u32,
 }
 
 /// One candidate split of `Δu` into `ΔK Δξ − ΔD ξ̇`, with what the tank would do with it.
@@ -244,6 +251,7 @@ pub struct Controller<const N: usize> {
     prev_tau: Option<JointVec<N>>,
     prev_time: Option<f64>,
     unsafe_since_start: bool,
+    timing: StepTiming,
 }
 
 impl<const N: usize> Controller<N> {
@@ -285,6 +293,7 @@ impl<const N: usize> Controller<N> {
             prev_tau: None,
             prev_time: None,
             unsafe_since_start: true,
+            timing: StepTiming::default(),
         })
     }
 
@@ -375,12 +384,12 @@ impl<const N: usize> Controller<N> {
         if let Some(prev) = self.prev_tau {
             rec.max_torque_rate = (tau - prev).amax() / dt;
             if rec.max_torque_rate > self.settings.torque_rate_limit {
-                rec.flags.set(StepFlags::TORQUE_RATE_LIMIT);
+                rec.flags.insert(StepFlag::TorqueRateLimit);
             }
         }
         let eff = self.model.limits().effort;
         if (0..N).any(|i| tau[i].abs() > eff[i]) {
-            rec.flags.set(StepFlags::EFFORT_LIMIT);
+            rec.flags.insert(StepFlag::EffortLimit);
         }
         self.prev_tau = Some(tau);
         self.prev_time = Some(input.time);
@@ -388,6 +397,7 @@ impl<const N: usize> Controller<N> {
             tau,
             tau_without_gravity: tau_ng,
             record: rec,
+            timing: self.timing,
         }
     }
 
@@ -445,16 +455,16 @@ impl<const N: usize> Controller<N> {
                     None => hi = mid,
                 }
             }
-            flags.set(StepFlags::DAMPING_INCREASED);
+            flags.insert(StepFlag::DampingIncreased);
             return best;
         }
         if let Some(mut b) = full {
             // Stiffness explains Δu but the tank cannot pay and damping cannot help.
-            flags.set(StepFlags::TANK_LIMIT);
+            flags.insert(StepFlag::TankLimit);
             b.update.energy = b.update.energy.max(self.tank.lower_bound());
             return b;
         }
-        flags.set(StepFlags::DECOMPOSITION_FAILED);
+        flags.insert(StepFlag::DecompositionFailed);
         let k_prime = self.k;
         let alpha = choose_alpha(&k_prime, &self.d, &mxi, self.k_c, ndxi, s.alpha_fraction);
         let p_d = dissipated_power(xid, dxi, alpha, &self.d);
@@ -474,11 +484,12 @@ impl<const N: usize> Controller<N> {
     /// One control step. Allocates nothing; never panics; the torque is always finite.
     pub fn step(&mut self, input: &StepInput<N>) -> Command<N> {
         let mut rec = StepRecord::empty(input.time);
+        self.timing = StepTiming::default();
         let s = &self.settings;
         let dt = s.dt;
         match self.prev_time {
             Some(t0) if ((input.time - t0) - dt).abs() <= 0.5 * dt => {}
-            Some(_) => rec.flags.set(StepFlags::TIME_IRREGULAR),
+            Some(_) => rec.flags.insert(StepFlag::TimeIrregular),
             None => {}
         }
         if !Self::input_finite(input) {
@@ -508,7 +519,7 @@ impl<const N: usize> Controller<N> {
         if self.data.jacobian_condition
             > ILL_CONDITIONED.min(self.settings.max_jacobian_condition) * 0.1
         {
-            rec.flags.set(StepFlags::ILL_CONDITIONED);
+            rec.flags.insert(StepFlag::IllConditioned);
         }
         let d = &self.data;
         let xid = d.tool_velocity;
@@ -582,14 +593,14 @@ impl<const N: usize> Controller<N> {
             rec.a_cbf[i] = row.a;
             rec.b_cbf[i] = row.b;
             if row.at_boundary {
-                rec.flags.set(StepFlags::AT_BOUNDARY);
+                rec.flags.insert(StepFlag::AtBoundary);
             }
             if row.h < 0.0 {
-                rec.flags.set(StepFlags::UNSAFE);
+                rec.flags.insert(StepFlag::Unsafe);
             }
         }
-        if self.unsafe_since_start && rec.flags.has(StepFlags::UNSAFE) {
-            rec.flags.set(StepFlags::STARTED_UNSAFE);
+        if self.unsafe_since_start && rec.flags.contains(StepFlag::Unsafe) {
+            rec.flags.insert(StepFlag::StartedUnsafe);
         } else {
             self.unsafe_since_start = false;
         }
@@ -598,7 +609,7 @@ impl<const N: usize> Controller<N> {
         let sol = self
             .qp
             .solve_warm(&kd, &self.rows_a[..m], &self.rows_b[..m]);
-        rec.qp_time_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
+        self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
         let kkt = sol
             .residuals
             .stationarity
@@ -621,7 +632,7 @@ impl<const N: usize> Controller<N> {
             QpStatus::Infeasible => {
                 // Enforce the most critical constraint alone (its row is never infeasible: a
                 // sphere's row is non-zero away from the centre).
-                rec.flags.set(StepFlags::QP_INFEASIBLE);
+                rec.flags.insert(StepFlag::QpInfeasible);
                 let worst = (0..m)
                     .min_by(|&a, &b| rec.h[a].total_cmp(&rec.h[b]))
                     .unwrap_or(0);
