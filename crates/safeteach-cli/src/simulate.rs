@@ -10,13 +10,12 @@ use crate::runtime_failure;
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
 use safeteach_sim::figures::FigureError;
-use safeteach_sim::output::{
-    simulate, summary, verdicts_hold, write_figures_and_report, write_log_csv, write_summary_json,
-    OutputError,
-};
+use safeteach_sim::log::write_log_csv;
+use safeteach_sim::output::{write_figures_and_report, OutputError};
 use safeteach_sim::scenario::Scenario;
-use serde_json::Value;
-use std::path::PathBuf;
+use safeteach_sim::simulate::simulate;
+use safeteach_sim::summary::{summary, write_summary_json, Summary};
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// Arguments of `safeteach simulate`.
@@ -95,94 +94,76 @@ fn progress_bar() -> ProgressBar {
     )
 }
 
-fn f64_of(v: &Value, key: &str) -> Option<f64> {
-    v.get(key).and_then(Value::as_f64)
-}
-
+/// `x` formatted by `f`, `—` when absent.
 fn fmt_or(x: Option<f64>, f: impl Fn(f64) -> String) -> String {
     x.map_or_else(|| "—".into(), f)
 }
 
+/// A number as JSON writes it (`250.0`, `0.1`): the nominal stiffness is shown as in the summary.
+fn json_number(x: f64) -> String {
+    serde_json::to_string(&x).unwrap_or_else(|_| x.to_string())
+}
+
 /// The human summary printed on stdout.
-fn human_summary(s: &Value, out: &std::path::Path, report: &std::path::Path, wall: f64) -> String {
+fn human_summary(s: &Summary, out: &Path, report: &Path, wall: f64) -> String {
     let mut lines = Vec::new();
-    let name = s["scenario"]["name"].as_str().unwrap_or("?");
-    let source = s["scenario"]["source"].as_str().unwrap_or("?");
     lines.push(format!(
-        "scenario     {name} ({source}), form {}, {} steps ({} s)",
-        s["form"].as_str().unwrap_or("?"),
-        s["steps"],
-        fmt_or(f64_of(s, "duration_s"), |x| format!("{x:.3}"))
+        "scenario     {} ({}), form {}, {} steps ({:.3} s)",
+        s.scenario.name,
+        s.scenario.source,
+        s.form_name(),
+        s.steps,
+        s.duration_s
     ));
-    let un = s["unguided"]["min_margin_m"].as_f64();
+    let mm = |x: f64| format!("{:+.2} mm", x * 1e3);
     lines.push(format!(
         "min margin   {} (‖Δρ‖ − D_s, at t = {} s; unguided twin {})",
-        fmt_or(f64_of(s, "min_margin_m"), |x| format!("{:+.2} mm", x * 1e3)),
-        fmt_or(f64_of(s, "min_margin_time_s"), |x| format!("{x:.3}")),
-        fmt_or(un, |x| format!("{:+.2} mm", x * 1e3)),
+        fmt_or(s.closest.min_margin_m, mm),
+        fmt_or(s.closest.min_margin_time_s, |x| format!("{x:.3}")),
+        fmt_or(s.unguided.closest.min_margin_m, mm),
     ));
     lines.push(format!(
         "min h        {} (at t = {} s)",
-        fmt_or(f64_of(s, "min_h"), |x| format!("{x:.4} m/s")),
-        fmt_or(f64_of(s, "min_h_time_s"), |x| format!("{x:.3}"))
+        fmt_or(s.min_h, |x| format!("{x:.4} m/s")),
+        fmt_or(s.min_h_time_s, |x| format!("{x:.3}"))
     ));
-    let intervals: Vec<(f64, f64)> = s["active_intervals"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|iv| Some((iv.get(0)?.as_f64()?, iv.get(1)?.as_f64()?)))
-                .collect()
-        })
-        .unwrap_or_default();
+    let intervals = &s.active_intervals;
     let shown: Vec<String> = intervals
         .iter()
         .take(4)
-        .map(|(a, b)| format!("{a:.3}–{b:.3} s"))
+        .map(|iv| format!("{:.3}–{:.3} s", iv.start(), iv.end()))
         .collect();
     let more = if intervals.len() > 4 { ", …" } else { "" };
     lines.push(if intervals.is_empty() {
         "active       never (the constraint did not change the command)".into()
     } else {
         format!(
-            "active       {}{more} ({} interval{}, {} s in all)",
+            "active       {}{more} ({} interval{}, {:.3} s in all)",
             shown.join(", "),
             intervals.len(),
             if intervals.len() == 1 { "" } else { "s" },
-            fmt_or(f64_of(s, "active_time_s"), |x| format!("{x:.3}"))
+            s.active_time_s
         )
     });
+    let k: Vec<String> = s.stiffness.k_nominal.iter().map(|x| json_number(*x)).collect();
     lines.push(format!(
         "K'           {} … {} N/m (translational diagonal; K = {} N/m)",
-        fmt_or(f64_of(s, "k_min"), |x| format!("{x:.1}")),
-        fmt_or(f64_of(s, "k_max"), |x| format!("{x:.1}")),
-        s["k_nominal"]
-            .as_array()
-            .map(|a| {
-                let v: Vec<String> = a.iter().map(|x| x.to_string()).collect();
-                if v.windows(2).all(|w| w[0] == w[1]) && !v.is_empty() {
-                    v[0].clone()
-                } else {
-                    v.join("/")
-                }
-            })
-            .unwrap_or_else(|| "?".into()),
+        fmt_or(s.stiffness.k_min, |x| format!("{x:.1}")),
+        fmt_or(s.stiffness.k_max, |x| format!("{x:.1}")),
+        if k.windows(2).all(|w| w[0] == w[1]) {
+            k[0].clone()
+        } else {
+            k.join("/")
+        },
     ));
     lines.push(format!(
         "min tank     {} (δ = {} J)",
-        fmt_or(f64_of(s, "min_tank_energy"), |x| format!("{x:.4} J")),
-        fmt_or(f64_of(s, "delta"), |x| format!("{x}"))
+        fmt_or(s.min_tank_energy, |x| format!("{x:.4} J")),
+        s.delta
     ));
-    for k in ["safe", "passive"] {
-        let ok = s[k]["value"].as_bool();
-        let word = match ok {
-            Some(true) => "yes",
-            Some(false) => "NO",
-            None => "?",
-        };
-        lines.push(format!(
-            "{k:<12} {word}: {}",
-            s[k]["reason"].as_str().unwrap_or("")
-        ));
+    for (name, v) in s.verdicts() {
+        let word = if v.value { "yes" } else { "NO" };
+        lines.push(format!("{name:<12} {word}: {}", v.reason));
     }
     lines.push(format!(
         "report       {} (with log.csv, summary.json in {})",
@@ -190,8 +171,8 @@ fn human_summary(s: &Value, out: &std::path::Path, report: &std::path::Path, wal
         out.display()
     ));
     lines.push(format!(
-        "wall time    {wall:.2} s (simulation {} s)",
-        fmt_or(f64_of(s, "wall_s"), |x| format!("{x:.2}"))
+        "wall time    {wall:.2} s (simulation {:.2} s)",
+        s.wall_s
     ));
     lines.join("\n")
 }
@@ -207,7 +188,7 @@ pub fn run(args: &Args) -> Result<()> {
         if sc.file.sweep.is_some() {
             // The sweep draw with this seed (the `seed` column of `safeteach sweep`'s runs.csv).
             let drawn = safeteach_sim::sweep::draw_named(&sc.file, &sc.source, seed)?;
-            let base = args.scenario.as_deref().and_then(std::path::Path::parent);
+            let base = args.scenario.as_deref().and_then(Path::parent);
             sc = Scenario::resolve(drawn, &sc.source, base)?;
         } else {
             sc.file.seed = seed;
@@ -258,11 +239,12 @@ pub fn run(args: &Args) -> Result<()> {
         "{}",
         human_summary(&s, &out, &report, start.elapsed().as_secs_f64())
     );
-    if args.check && !verdicts_hold(&s) {
-        let failed: Vec<String> = ["safe", "passive"]
+    if args.check && !s.verdicts_hold() {
+        let failed: Vec<String> = s
+            .verdicts()
             .iter()
-            .filter(|k| s[**k]["value"].as_bool() != Some(true))
-            .map(|k| format!("`{k}` failed ({})", s[*k]["reason"].as_str().unwrap_or("")))
+            .filter(|(_, v)| !v.value)
+            .map(|(k, v)| format!("`{k}` failed ({})", v.reason))
             .collect();
         return Err(runtime_failure(format!("--check: {}", failed.join("; "))));
     }

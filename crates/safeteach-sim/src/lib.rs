@@ -2,6 +2,7 @@
 //! simulated operator, sensors, the reference trajectory, scenario files, the closed loop, logs,
 //! figures and the report.
 pub mod figures;
+pub mod log;
 pub mod operator;
 pub mod output;
 pub mod plant;
@@ -9,6 +10,9 @@ pub mod report;
 pub mod run;
 pub mod scenario;
 pub mod sensors;
+pub mod simulate;
+pub mod summary;
 pub mod sweep;
 pub mod sweep_plots;
 pub mod trajectory;
+pub mod truth;

@@ -1,21 +1,11 @@
-//! The self-contained HTML report of a simulated run: verdicts, the summary's numbers and Figs. 2–5.
+//! The self-contained HTML report of a simulated run, for a person to read: the two verdicts,
+//! Figs. 2–5, the headline numbers with their units, the closest approach to each obstacle, what
+//! was run, and the whole summary (collapsed).
 //!
 //! The page needs nothing but itself: CSS is inline, PNG figures are embedded as base64 `data:` URIs
 //! (an SVG is embedded only when no PNG of the same figure is given), no script, no external font,
 //! no network. The vector versions are linked by relative file name, for when the report sits beside
 //! them.
-//!
-//! # Verdicts in the summary
-//!
-//! The verdicts `safe` and `passive` are read from the summary in any of these shapes (first match):
-//! - `"safe": true` with the reason in `"safe_reason"` (string) or `"safe_reasons"` (array of strings),
-//!   or in `"reasons": {"safe": …}`;
-//! - `"safe": {"ok": true, "reason": "…"}` (the boolean may also be called `pass`, `passed`, `holds`,
-//!   `value`, `verdict` or `safe`; the reason `reasons`, `why`, `message` or `detail`);
-//! - either of the above inside `"verdicts": {…}`;
-//! - a string `"pass"`/`"ok"`/`"yes"`/`"true"` or `"fail"`/`"no"`/`"false"`.
-//!
-//! A verdict that is not found is shown in grey as "not reported".
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -25,104 +15,20 @@ use base64::Engine as _;
 use serde_json::Value;
 
 use crate::figures::FigureError;
+use crate::summary::{Percentiles, Summary};
 
-/// One verdict of the summary, as found by [`verdict`].
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Verdict {
-    /// Name, e.g. `safe`.
-    pub name: String,
-    /// `Some(true)` passed, `Some(false)` failed, `None` not reported.
-    pub ok: Option<bool>,
-    /// Reason strings given with it (possibly none).
-    pub reasons: Vec<String>,
-}
-
-/// Finds the verdict `name` (e.g. `"safe"`, `"passive"`) in the summary; see the module documentation
-/// for the shapes understood.
-pub fn verdict(summary: &Value, name: &str) -> Verdict {
-    let mut v = Verdict {
-        name: name.to_string(),
-        ok: None,
-        reasons: Vec::new(),
-    };
-    let scopes = [
-        Some(summary),
-        summary.get("verdicts"),
-        summary.get("verdict"),
-    ];
-    for scope in scopes.into_iter().flatten() {
-        let Some(entry) = scope.get(name) else {
-            continue;
-        };
-        match entry {
-            Value::Bool(b) => v.ok = Some(*b),
-            Value::String(s) => v.ok = bool_word(s),
-            Value::Object(map) => {
-                v.ok = ["ok", "pass", "passed", "holds", "value", "verdict", name]
-                    .iter()
-                    .find_map(|k| match map.get(*k) {
-                        Some(Value::Bool(b)) => Some(*b),
-                        Some(Value::String(s)) => bool_word(s),
-                        _ => None,
-                    });
-                for k in ["reason", "reasons", "why", "message", "detail"] {
-                    if let Some(r) = map.get(k) {
-                        v.reasons.extend(reason_strings(r));
-                    }
-                }
-            }
-            _ => {}
-        }
-        if v.ok.is_none() {
-            continue;
-        }
-        for key in [format!("{name}_reason"), format!("{name}_reasons")] {
-            if let Some(r) = scope.get(&key) {
-                v.reasons.extend(reason_strings(r));
-            }
-        }
-        if let Some(r) = scope.get("reasons").and_then(|r| r.get(name)) {
-            v.reasons.extend(reason_strings(r));
-        }
-        return v;
-    }
-    v
-}
-
-fn bool_word(s: &str) -> Option<bool> {
-    match s.trim().to_ascii_lowercase().as_str() {
-        "pass" | "passed" | "ok" | "yes" | "true" => Some(true),
-        "fail" | "failed" | "no" | "false" => Some(false),
-        _ => None,
-    }
-}
-
-fn reason_strings(v: &Value) -> Vec<String> {
-    match v {
-        Value::Null => Vec::new(),
-        Value::String(s) => vec![s.clone()],
-        Value::Array(a) => a.iter().flat_map(reason_strings).collect(),
-        other => vec![other.to_string()],
-    }
-}
-
-/// Writes `report.html` into `dir` (created if missing) and returns its path.
-///
-/// Shows a title (with the summary's `scenario` or `name` string, if any), the verdicts `safe` and
-/// `passive` in green (pass) or red (fail) with their reasons, a table of every top-level field of
-/// the summary (nested objects such as `qp_time_ns: {p50, p99, max}` as indented sub-rows, units
-/// guessed from the key's suffix, e.g. `_ns`, `_s`, `_m`), the figures with captions like the paper's,
-/// and the raw summary JSON (collapsed).
+/// Writes `report.html` into `dir` (created if missing) and returns its path; the date of the run
+/// shown is now.
 ///
 /// `figures` are the files from [`crate::figures::write_figures`] (any order). For each figure (files
 /// grouped by name without extension) the PNG is embedded; if there is none, the SVG is; every file is
 /// also linked by its file name.
 pub fn write_report(
     dir: &Path,
-    summary_json: &Value,
+    summary: &Summary,
     figures: &[PathBuf],
 ) -> Result<PathBuf, FigureError> {
-    let html = render_html(summary_json, figures)?;
+    let html = render_html(summary, figures, &utc_now())?;
     std::fs::create_dir_all(dir).map_err(|source| FigureError::CreateDir {
         path: dir.to_path_buf(),
         source,
@@ -136,101 +42,89 @@ pub fn write_report(
 }
 
 const CSS: &str = r#"
-:root { --ok: #1e7e34; --ok-bg: #e8f5ec; --bad: #b3261e; --bad-bg: #fdecea; --na: #666; --na-bg: #f1f1f1; }
+:root { --ok: #1e7e34; --ok-bg: #e8f5ec; --bad: #b3261e; --bad-bg: #fdecea; }
 * { box-sizing: border-box; }
 body { margin: 0; padding: 24px 32px 48px; font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto,
        "Helvetica Neue", Arial, sans-serif; color: #1d1d1f; background: #fafafa; }
-main { max-width: 1280px; margin: 0 auto; }
+main { max-width: 1180px; margin: 0 auto; }
 h1 { font-size: 26px; margin: 0 0 4px; }
-h2 { font-size: 20px; margin: 32px 0 12px; border-bottom: 1px solid #ddd; padding-bottom: 4px; }
+h2 { font-size: 20px; margin: 36px 0 12px; border-bottom: 1px solid #ddd; padding-bottom: 4px; }
 .sub { color: #555; margin: 0 0 20px; }
 .verdicts { display: flex; gap: 16px; flex-wrap: wrap; }
-.verdict { flex: 1 1 320px; border: 2px solid; border-radius: 8px; padding: 12px 16px; }
-.verdict h3 { margin: 0 0 6px; font-size: 18px; letter-spacing: 0.02em; }
-.verdict ul { margin: 4px 0 0; padding-left: 20px; }
+.verdict { flex: 1 1 420px; border: 2px solid; border-left-width: 10px; border-radius: 8px;
+           padding: 12px 18px; }
+.verdict h2 { border: 0; margin: 0 0 6px; padding: 0; font-size: 24px; letter-spacing: 0.02em; }
+.verdict p { margin: 0; }
 .verdict.ok { border-color: var(--ok); background: var(--ok-bg); }
-.verdict.ok h3 { color: var(--ok); }
+.verdict.ok h2 { color: var(--ok); }
 .verdict.bad { border-color: var(--bad); background: var(--bad-bg); }
-.verdict.bad h3 { color: var(--bad); }
-.verdict.na { border-color: #bbb; background: var(--na-bg); }
-.verdict.na h3 { color: var(--na); }
-table { border-collapse: collapse; background: #fff; min-width: 520px; }
-th, td { border: 1px solid #ddd; padding: 4px 10px; text-align: left; vertical-align: top; }
-th { background: #f0f0f0; }
-td.num { font-variant-numeric: tabular-nums; text-align: right; font-family: ui-monospace, Menlo,
-         Consolas, monospace; }
-td.key { font-family: ui-monospace, Menlo, Consolas, monospace; }
-tr.group td { background: #f7f7f7; font-weight: 600; }
-td.l1 { padding-left: 28px; } td.l2 { padding-left: 46px; } td.l3 { padding-left: 64px; }
-td.unit { color: #555; }
+.verdict.bad h2 { color: var(--bad); }
+table { border-collapse: collapse; background: #fff; }
+th, td { border: 1px solid #ddd; padding: 5px 12px; text-align: left; vertical-align: top; }
+th { background: #f0f0f0; font-weight: 600; }
+td.num { font-variant-numeric: tabular-nums; text-align: right; white-space: nowrap; }
+td.unit, td.note { color: #555; }
 code { font-family: ui-monospace, Menlo, Consolas, monospace; word-break: break-all; }
-figure { margin: 0 0 32px; background: #fff; border: 1px solid #ddd; border-radius: 6px; padding: 12px; }
+figure { margin: 0 0 28px; background: #fff; border: 1px solid #ddd; border-radius: 6px; padding: 12px; }
 figure img { display: block; width: 100%; height: auto; }
 figcaption { margin-top: 8px; color: #333; }
 figcaption .files { color: #666; font-size: 13px; }
+details { margin-top: 36px; }
+details summary { cursor: pointer; font-size: 18px; font-weight: 600; }
 details pre { background: #fff; border: 1px solid #ddd; padding: 12px; overflow-x: auto; font-size: 13px; }
 "#;
 
-fn render_html(summary: &Value, figures: &[PathBuf]) -> Result<String, FigureError> {
+/// The report's HTML; `generated` is the date of the run shown under "what was run".
+pub fn render_html(
+    summary: &Summary,
+    figures: &[PathBuf],
+    generated: &str,
+) -> Result<String, FigureError> {
+    let s = summary;
     let mut h = String::with_capacity(1 << 20);
-    let subtitle = ["scenario", "name"]
-        .iter()
-        .find_map(|k| summary.get(*k).and_then(Value::as_str))
-        .map(|s| format!("Scenario: {}", esc(s)));
     h.push_str("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n");
     h.push_str("<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n");
-    h.push_str("<title>safeteach simulate — report</title>\n<style>");
-    h.push_str(CSS);
-    h.push_str("</style>\n</head>\n<body>\n<main>\n");
-    h.push_str("<h1>Safe kinesthetic teaching — simulation report</h1>\n");
     let _ = writeln!(
         h,
-        "<p class=\"sub\">{}Generated by <code>safeteach simulate</code>: a control barrier function \
-         (QP every 1&nbsp;ms) keeps the end-effector out of the D<sub>s</sub> sphere while the \
-         operator guides the arm; the correction is expressed as a variation of the Cartesian \
-         stiffness K′.</p>",
-        subtitle.map(|s| format!("{s}. ")).unwrap_or_default()
+        "<title>{} — safeteach simulation report</title>",
+        esc(&s.scenario.name)
+    );
+    h.push_str("<style>");
+    h.push_str(CSS);
+    h.push_str("</style>\n</head>\n<body>\n<main>\n");
+    let _ = writeln!(
+        h,
+        "<h1>Simulation report: {}</h1>\n<p class=\"sub\">{}{} · form <b>{}</b> · seed {} · \
+         {:.3} s simulated. A control barrier function (a QP every {}&nbsp;ms) keeps the tool out \
+         of each D<sub>s</sub> sphere while the operator guides the arm; the correction is a \
+         variation of the Cartesian stiffness K′.</p>",
+        esc(&s.scenario.name),
+        if s.scenario.description.is_empty() {
+            String::new()
+        } else {
+            format!("{}. ", esc(&s.scenario.description))
+        },
+        esc(&s.scenario.source),
+        esc(&s.form_name()),
+        s.seed,
+        s.duration_s,
+        s.dt_s * 1e3
     );
 
-    h.push_str("<h2>Verdicts</h2>\n<div class=\"verdicts\">\n");
-    for name in ["safe", "passive"] {
-        let v = verdict(summary, name);
-        let (class, word) = match v.ok {
-            Some(true) => ("ok", "✔ pass"),
-            Some(false) => ("bad", "✘ FAIL"),
-            None => ("na", "not reported"),
-        };
-        let _ = write!(
-            h,
-            "<section class=\"verdict {class}\" id=\"verdict-{name}\"><h3>{}: {word}</h3>",
-            esc(name)
-        );
-        if v.reasons.is_empty() {
-            h.push_str("<p>(no reason given)</p>");
+    h.push_str("<div class=\"verdicts\">\n");
+    for (name, v) in s.verdicts() {
+        let (class, word) = if v.value {
+            ("ok", format!("✔ {name}"))
         } else {
-            h.push_str("<ul>");
-            for r in &v.reasons {
-                let _ = write!(h, "<li>{}</li>", esc(r));
-            }
-            h.push_str("</ul>");
-        }
-        h.push_str("</section>\n");
+            ("bad", format!("✘ not {name}"))
+        };
+        let _ = writeln!(
+            h,
+            "<section class=\"verdict {class}\" id=\"verdict-{name}\"><h2>{word}</h2><p>{}</p></section>",
+            esc(&v.reason)
+        );
     }
     h.push_str("</div>\n");
-
-    h.push_str("<h2>Summary</h2>\n");
-    match summary {
-        Value::Object(map) => {
-            h.push_str("<table>\n<thead><tr><th>quantity</th><th>value</th><th>unit</th></tr></thead>\n<tbody>\n");
-            for (k, v) in map {
-                table_rows(&mut h, k, v, 0, unit_of(k));
-            }
-            h.push_str("</tbody>\n</table>\n");
-        }
-        other => {
-            let _ = writeln!(h, "<p><code>{}</code></p>", esc(&other.to_string()));
-        }
-    }
 
     h.push_str("<h2>Figures</h2>\n");
     if figures.is_empty() {
@@ -240,120 +134,280 @@ fn render_html(summary: &Value, figures: &[PathBuf]) -> Result<String, FigureErr
         figure_html(&mut h, &stem, &files)?;
     }
 
-    h.push_str("<details><summary>Summary as JSON</summary><pre>");
-    h.push_str(&esc(
-        &serde_json::to_string_pretty(summary).unwrap_or_else(|_| summary.to_string())
-    ));
+    h.push_str("<h2>Headline numbers</h2>\n");
+    headline_table(&mut h, s);
+    if !s.obstacles.is_empty() {
+        h.push_str("<h2>Closest approach per obstacle</h2>\n");
+        obstacle_table(&mut h, s);
+    }
+    h.push_str("<h2>What was run</h2>\n");
+    run_table(&mut h, s, generated);
+
+    h.push_str("<details><summary>Full summary (summary.json, rounded to 6 significant digits)</summary><pre>");
+    let json = s
+        .to_json()
+        .map(|v| rounded(&v))
+        .and_then(|v| serde_json::to_string_pretty(&v))
+        .unwrap_or_else(|e| format!("(the summary could not be serialised: {e})"));
+    h.push_str(&esc(&json));
     h.push_str("</pre></details>\n</main>\n</body>\n</html>\n");
     Ok(h)
 }
 
-/// Table rows of one summary field; objects become a group row followed by indented sub-rows.
-fn table_rows(h: &mut String, key: &str, v: &Value, level: usize, unit: &str) {
-    let lvl = format!("key l{}", level.min(3));
-    match v {
-        Value::Object(map) => {
-            let _ = writeln!(
-                h,
-                "<tr class=\"group\"><td class=\"{lvl}\">{}</td><td></td><td class=\"unit\">{}</td></tr>",
-                esc(key),
-                esc(unit)
-            );
-            for (k, sub) in map {
-                let u = match unit_of(k) {
-                    "" => unit,
-                    u => u,
-                };
-                table_rows(h, k, sub, level + 1, u);
-            }
-        }
-        _ => {
-            let (class, text) = match v {
-                Value::Number(_) => ("num", esc(&fmt_value(v))),
-                Value::Array(a) if a.iter().all(is_scalar) && a.len() <= 16 => (
-                    "num",
-                    esc(&a.iter().map(fmt_value).collect::<Vec<_>>().join(", ")),
-                ),
-                Value::Array(_) => ("", format!("<code>{}</code>", esc(&v.to_string()))),
-                _ => ("", esc(&fmt_value(v))),
-            };
-            let _ = writeln!(
-                h,
-                "<tr><td class=\"{lvl}\">{}</td><td class=\"{class}\">{text}</td><td class=\"unit\">{}</td></tr>",
-                esc(key),
-                esc(unit)
-            );
-        }
+/// `x · scale` with `decimals` decimals, `—` when absent.
+fn fixed(x: Option<f64>, scale: f64, decimals: usize) -> String {
+    x.map_or_else(|| "—".into(), |x| format!("{:.decimals$}", x * scale))
+}
+
+/// `x · scale` with a sign and `decimals` decimals, `—` when absent.
+fn signed(x: Option<f64>, scale: f64, decimals: usize) -> String {
+    x.map_or_else(|| "—".into(), |x| format!("{:+.decimals$}", x * scale))
+}
+
+/// `at t = … s`, or nothing.
+fn at(t: Option<f64>) -> String {
+    t.map_or_else(String::new, |t| format!("at t = {t:.3} s"))
+}
+
+/// A duration's p50 / p99 / max in µs.
+fn micros(p: &Percentiles) -> String {
+    match (p.p50, p.p99, p.max) {
+        (Some(a), Some(b), Some(c)) => format!(
+            "{:.2} / {:.2} / {:.2}",
+            a as f64 / 1e3,
+            b as f64 / 1e3,
+            c as f64 / 1e3
+        ),
+        _ => "not measured".into(),
     }
 }
 
-fn is_scalar(v: &Value) -> bool {
-    !matches!(v, Value::Array(_) | Value::Object(_))
+/// One row: quantity (HTML), value, unit (HTML), note.
+fn row(h: &mut String, quantity: &str, value: &str, unit: &str, note: &str) {
+    let _ = writeln!(
+        h,
+        "<tr><td>{quantity}</td><td class=\"num\">{}</td><td class=\"unit\">{unit}</td><td class=\"note\">{}</td></tr>",
+        esc(value),
+        esc(note)
+    );
 }
 
-/// A scalar as text: integers as they are, floats with up to 6 significant digits (scientific notation
-/// below 1e-3 and from 1e6), strings without quotes.
-fn fmt_value(v: &Value) -> String {
-    match v {
-        Value::Null => "—".to_string(),
-        Value::Bool(b) => b.to_string(),
-        Value::String(s) => s.clone(),
-        Value::Number(n) => {
-            if n.is_i64() || n.is_u64() {
-                n.to_string()
-            } else {
-                fmt_float(n.as_f64().unwrap_or(f64::NAN))
-            }
-        }
-        other => other.to_string(),
-    }
-}
-
-fn fmt_float(x: f64) -> String {
-    let a = x.abs();
-    if a == 0.0 {
-        return "0".to_string();
-    }
-    if !(1e-3..1e6).contains(&a) {
-        return format!("{x:.4e}");
-    }
-    let decimals = (5 - a.log10().floor() as i32).max(0) as usize;
-    let s = format!("{x:.decimals$}");
-    if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    }
-}
-
-/// Unit guessed from a key's suffix (`qp_time_ns` → ns); empty when unknown.
-fn unit_of(key: &str) -> &'static str {
-    const SUFFIXES: [(&str, &str); 18] = [
-        ("_n_per_m", "N/m"),
-        ("_nm_per_rad", "Nm/rad"),
-        ("_m_per_s", "m/s"),
-        ("_mps", "m/s"),
-        ("_ns", "ns"),
-        ("_us", "µs"),
-        ("_ms", "ms"),
-        ("_mm", "mm"),
-        ("_nm", "Nm"),
-        ("_rad", "rad"),
-        ("_hz", "Hz"),
-        ("_pct", "%"),
-        ("_percent", "%"),
-        ("_s", "s"),
-        ("_m", "m"),
-        ("_n", "N"),
-        ("_j", "J"),
-        ("_w", "W"),
-    ];
-    let k = key.to_ascii_lowercase();
-    SUFFIXES
+fn headline_table(h: &mut String, s: &Summary) {
+    h.push_str("<table class=\"headline\">\n<thead><tr><th>quantity</th><th>value</th><th>unit</th><th></th></tr></thead>\n<tbody>\n");
+    row(
+        h,
+        "closest approach ‖ρ − ρ<sub>o</sub>‖ − D<sub>s</sub>",
+        &signed(s.closest.min_margin_m, 1e3, 2),
+        "mm",
+        &at(s.closest.min_margin_time_s),
+    );
+    row(
+        h,
+        "closest approach of the unguided twin",
+        &signed(s.unguided.closest.min_margin_m, 1e3, 2),
+        "mm",
+        &at(s.unguided.closest.min_margin_time_s),
+    );
+    row(
+        h,
+        "smallest barrier value h (31)",
+        &fixed(s.min_h, 1.0, 4),
+        "m/s",
+        &at(s.min_h_time_s),
+    );
+    let n = s.active_intervals.len();
+    let shown: Vec<String> = s
+        .active_intervals
         .iter()
-        .find(|(s, _)| k.ends_with(s))
-        .map(|(_, u)| *u)
-        .unwrap_or("")
+        .take(4)
+        .map(|iv| format!("{:.3}–{:.3} s", iv.start(), iv.end()))
+        .collect();
+    row(
+        h,
+        "time the safety constraint was active",
+        &format!("{:.3}", s.active_time_s),
+        "s",
+        &if n == 0 {
+            "never".into()
+        } else {
+            format!(
+                "{} interval{}: {}{}; {} steps",
+                n,
+                if n == 1 { "" } else { "s" },
+                shown.join(", "),
+                if n > 4 { ", …" } else { "" },
+                s.active_steps
+            )
+        },
+    );
+    let k = &s.stiffness;
+    row(
+        h,
+        "virtual stiffness K′ (translational diagonal)",
+        &format!("{} … {}", fixed(k.k_min, 1.0, 1), fixed(k.k_max, 1.0, 1)),
+        "N/m",
+        &format!(
+            "nominal K = {}",
+            k.k_nominal
+                .iter()
+                .map(|x| format!("{x:.1}"))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        ),
+    );
+    row(
+        h,
+        "largest virtual damping D′",
+        &fixed(k.d_max, 1.0, 1),
+        "N·s/m",
+        "",
+    );
+    row(
+        h,
+        "smallest tank energy",
+        &fixed(s.min_tank_energy, 1.0, 4),
+        "J",
+        &format!("lower bound δ = {} J", s.delta),
+    );
+    row(h, "largest |τ<sub>j</sub>|", &fixed(s.max_abs_tau, 1.0, 2), "Nm", "");
+    row(
+        h,
+        "largest |τ̇<sub>j</sub>|",
+        &fixed(s.max_abs_tau_rate, 1.0, 1),
+        "Nm/s",
+        &format!(
+            "{} steps beyond the effort limits",
+            s.effort_limit_exceeded_steps
+        ),
+    );
+    let statuses: Vec<String> = s
+        .statuses_seen
+        .iter()
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect();
+    row(h, "steps by status", &statuses.join(", "), "", "");
+    row(
+        h,
+        "flags seen",
+        &if s.flags_seen.is_empty() {
+            "none".into()
+        } else {
+            s.flags_seen.join(", ")
+        },
+        "",
+        "",
+    );
+    row(
+        h,
+        "QP time p50 / p99 / max",
+        &micros(&s.qp_time_ns),
+        "µs",
+        "",
+    );
+    row(
+        h,
+        "controller step time p50 / p99 / max",
+        &micros(&s.step_time_ns),
+        "µs",
+        "",
+    );
+    row(h, "k<sub>C</sub> (54)", &fixed(s.k_c, 1.0, 1), "", "");
+    row(
+        h,
+        "plant integration failure",
+        &s.plant_failure_time_s
+            .map_or_else(|| "none".into(), |t| format!("{t:.3}")),
+        if s.plant_failure_time_s.is_some() { "s" } else { "" },
+        "",
+    );
+    h.push_str("</tbody>\n</table>\n");
+}
+
+fn obstacle_table(h: &mut String, s: &Summary) {
+    h.push_str("<table class=\"obstacles\">\n<thead><tr><th>obstacle</th><th>centre ρ<sub>o</sub> (m)</th><th>D<sub>s</sub> (mm)</th><th>closest ‖ρ − ρ<sub>o</sub>‖ − D<sub>s</sub> (mm)</th><th>at t (s)</th></tr></thead>\n<tbody>\n");
+    for (i, o) in s.obstacles.iter().enumerate() {
+        let c = o.center_m;
+        let _ = writeln!(
+            h,
+            "<tr><td>{i} (sphere)</td><td class=\"num\">({:.3}, {:.3}, {:.3})</td><td class=\"num\">{:.1}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>",
+            c[0],
+            c[1],
+            c[2],
+            o.safety_distance_m * 1e3,
+            signed(o.closest.min_margin_m, 1e3, 2),
+            fixed(o.closest.min_margin_time_s, 1.0, 3)
+        );
+    }
+    h.push_str("</tbody>\n</table>\n");
+}
+
+fn run_table(h: &mut String, s: &Summary, generated: &str) {
+    h.push_str("<table class=\"run\">\n<tbody>\n");
+    let rows = [
+        ("scenario", s.scenario.name.clone()),
+        ("scenario file", s.scenario.source.clone()),
+        ("description", s.scenario.description.clone()),
+        ("dynamics form", s.form_name()),
+        ("seed", s.seed.to_string()),
+        (
+            "steps",
+            format!(
+                "{} × {} ms = {:.3} s",
+                s.steps,
+                s.dt_s * 1e3,
+                s.duration_s
+            ),
+        ),
+        ("safeteach version", env!("CARGO_PKG_VERSION").to_string()),
+        ("date of the run", generated.to_string()),
+        ("wall time of the simulation", format!("{:.2} s", s.wall_s)),
+    ];
+    for (k, v) in rows {
+        let _ = writeln!(h, "<tr><th>{k}</th><td>{}</td></tr>", esc(&v));
+    }
+    h.push_str("</tbody>\n</table>\n");
+}
+
+/// A JSON value with every float rounded to 6 significant digits (for reading, not for reuse).
+fn rounded(v: &Value) -> Value {
+    match v {
+        Value::Number(n) if n.is_f64() => n
+            .as_f64()
+            .and_then(|x| format!("{x:.5e}").parse::<f64>().ok())
+            .map_or(Value::Null, Value::from),
+        Value::Array(a) => Value::Array(a.iter().map(rounded).collect()),
+        Value::Object(m) => Value::Object(m.iter().map(|(k, x)| (k.clone(), rounded(x))).collect()),
+        other => other.clone(),
+    }
+}
+
+/// The current UTC time as `YYYY-MM-DD HH:MM UTC` (proleptic Gregorian calendar).
+pub fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    utc_date(secs)
+}
+
+/// `YYYY-MM-DD HH:MM UTC` of a Unix time (s), by the days-to-civil algorithm of H. Hinnant
+/// ("chrono-Compatible Low-Level Date Algorithms").
+fn utc_date(unix_s: u64) -> String {
+    let days = (unix_s / 86_400) as i64;
+    let rem = unix_s % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02} UTC",
+        rem / 3600,
+        rem % 3600 / 60
+    )
 }
 
 /// Groups figure files by file stem, in order of first appearance.
@@ -467,4 +521,27 @@ fn esc(s: &str) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates_are_civil() {
+        assert_eq!(utc_date(0), "1970-01-01 00:00 UTC");
+        // 2000-02-29 12:34 UTC = 951827640 s (a leap day in a year divisible by 400).
+        assert_eq!(utc_date(951_827_640), "2000-02-29 12:34 UTC");
+        // 2024-12-31 23:59 UTC = 1735689540 s.
+        assert_eq!(utc_date(1_735_689_540), "2024-12-31 23:59 UTC");
+    }
+
+    #[test]
+    fn rounding_removes_float_noise() {
+        let v = serde_json::json!({"a": [[2.5380000000000003, 3.523]], "n": 6000, "s": "x"});
+        assert_eq!(
+            serde_json::to_string(&rounded(&v)).unwrap(),
+            r#"{"a":[[2.538,3.523]],"n":6000,"s":"x"}"#
+        );
+    }
 }

@@ -1,0 +1,655 @@
+//! The summary of a simulation ([`Summary`], written as `summary.json`) with its two verdicts.
+//!
+//! The keys of `summary.json` are an interface: `docs/summary-keys.md` lists each with its type,
+//! unit and meaning, and a test checks that the list and the serialised [`Summary`] agree. The
+//! file's keys are sorted (it is written through a [`serde_json::Value`], whose maps are ordered
+//! by key), whatever the order of the fields here. Numbers that do not exist (no obstacle, no
+//! regular step) or are not finite are `null`, that is [`None`].
+
+use crate::output::{io_error, OutputError};
+use crate::run::Sample;
+use crate::scenario::Scenario;
+use crate::simulate::Simulation;
+use crate::truth::{expected_steps, Approach, RunTruth};
+use safeteach::{DynamicsForm, Obstacle, StepFlags, StepStatus};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Tolerance of the `passive` verdict on the tank's lower bound (J), for rounding only.
+pub const TANK_TOLERANCE_J: f64 = 1e-9;
+
+/// A verdict: whether it holds, and one line saying why (or the first time it failed).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Verdict {
+    /// Whether the verdict holds.
+    pub value: bool,
+    /// Why; for a failing verdict each failure with its first time, `; `-separated.
+    pub reason: String,
+}
+
+/// Where the scenario came from.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ScenarioInfo {
+    /// The scenario's `name`.
+    pub name: String,
+    /// The file it was read from (or `built-in …`).
+    pub source: String,
+    /// Its one-line description.
+    pub description: String,
+}
+
+/// The shape of an obstacle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Shape {
+    /// A sphere of radius `D_s` around a centre.
+    Sphere,
+}
+
+/// The smallest margin `‖Δρ‖ − D_s` and when (flattened into its parent's keys).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MinMargin {
+    /// Smallest `‖ρ − ρ_o‖ − D_s` (m).
+    pub min_margin_m: Option<f64>,
+    /// Time of that step (s).
+    pub min_margin_time_s: Option<f64>,
+}
+
+impl MinMargin {
+    fn of(a: Option<Approach>) -> Self {
+        MinMargin {
+            min_margin_m: a.and_then(|a| finite(a.margin_m)),
+            min_margin_time_s: a.and_then(|a| finite(a.time_s)),
+        }
+    }
+}
+
+/// One obstacle and the guided run's closest approach to it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObstacleSummary {
+    /// Its shape.
+    pub shape: Shape,
+    /// Centre `ρ_o` (m, base frame).
+    pub center_m: [f64; 3],
+    /// Safety distance `D_s` (25) (m).
+    pub safety_distance_m: f64,
+    /// Closest approach of the guided run to this obstacle.
+    #[serde(flatten)]
+    pub closest: MinMargin,
+}
+
+/// A run of consecutive constrained steps `[t0, t1]` (s): `t0` the first step's time, `t1` the
+/// last step's time plus `dt`. In JSON a two-element array.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Interval(pub f64, pub f64);
+
+impl Interval {
+    /// Start (s).
+    pub fn start(&self) -> f64 {
+        self.0
+    }
+    /// End (s).
+    pub fn end(&self) -> f64 {
+        self.1
+    }
+}
+
+/// The range of the virtual stiffness `K'` and damping `D'` (translational diagonal) over the
+/// steps that did not fault (flattened into the summary's keys).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StiffnessRange {
+    /// Translational diagonal of the nominal `K` (N/m).
+    pub k_nominal: [f64; 3],
+    /// Smallest entry of `K'` (N/m).
+    pub k_min: Option<f64>,
+    /// Largest entry of `K'` (N/m).
+    pub k_max: Option<f64>,
+    /// Largest entry of `D'` (N·s/m).
+    pub d_max: Option<f64>,
+}
+
+/// Nearest-rank percentiles of a duration (ns); all `None` with a `note` when not measured.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: Option<u32>,
+    /// 99th percentile.
+    pub p99: Option<u32>,
+    /// Largest.
+    pub max: Option<u32>,
+    /// `not measured` when every value was 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+impl Percentiles {
+    /// p50, p99 and max of a list of durations (nearest-rank percentiles); `None`s and a note if
+    /// empty or all zero (not measured).
+    pub fn of(mut v: Vec<u32>) -> Self {
+        if v.iter().all(|x| *x == 0) {
+            return Percentiles {
+                p50: None,
+                p99: None,
+                max: None,
+                note: Some("not measured".into()),
+            };
+        }
+        v.sort_unstable();
+        let rank = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+        Percentiles {
+            p50: Some(rank(0.50)),
+            p99: Some(rank(0.99)),
+            max: Some(v[v.len() - 1]),
+            note: None,
+        }
+    }
+}
+
+/// The unguided twin's numbers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TwinSummary {
+    /// Its closest approach over steps and obstacles.
+    #[serde(flatten)]
+    pub closest: MinMargin,
+    /// Its smallest `h` (m/s).
+    pub min_h: Option<f64>,
+    /// Time its constraint was active (s).
+    pub active_time_s: f64,
+}
+
+/// The summary of a simulation; `summary.json` (keys in `docs/summary-keys.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// The scenario's name.
+    pub name: String,
+    /// The scenario and where it came from.
+    pub scenario: ScenarioInfo,
+    /// Dynamics form of the safety constraint.
+    pub form: DynamicsForm,
+    /// Seed of the random streams.
+    pub seed: u64,
+    /// Control period (s).
+    pub dt_s: f64,
+    /// Number of steps simulated.
+    pub steps: usize,
+    /// Simulated time (s).
+    pub duration_s: f64,
+    /// The obstacles, with the closest approach to each.
+    pub obstacles: Vec<ObstacleSummary>,
+    /// Smallest `h` (31) over steps and obstacles (m/s).
+    pub min_h: Option<f64>,
+    /// Time of the smallest `h` (s).
+    pub min_h_time_s: Option<f64>,
+    /// Smallest margin over steps and obstacles.
+    #[serde(flatten)]
+    pub closest: MinMargin,
+    /// Runs of consecutive constrained steps.
+    pub active_intervals: Vec<Interval>,
+    /// Number of constrained steps.
+    pub active_steps: usize,
+    /// `active_steps · dt` (s).
+    pub active_time_s: f64,
+    /// `K'` and `D'` ranges.
+    #[serde(flatten)]
+    pub stiffness: StiffnessRange,
+    /// Smallest tank energy (J).
+    pub min_tank_energy: Option<f64>,
+    /// The tank's lower bound `δ` (J).
+    pub delta: f64,
+    /// Largest `|τ_j|` (Nm).
+    pub max_abs_tau: Option<f64>,
+    /// Largest `|τ̇_j|` (Nm/s).
+    pub max_abs_tau_rate: Option<f64>,
+    /// Steps flagged `effort_limit`.
+    pub effort_limit_exceeded_steps: usize,
+    /// Wall time of the QP per step (ns).
+    pub qp_time_ns: Percentiles,
+    /// Wall time of the controller step (ns).
+    pub step_time_ns: Percentiles,
+    /// Names of the flags set in at least one step.
+    pub flags_seen: Vec<String>,
+    /// Number of steps per status name.
+    pub statuses_seen: BTreeMap<String, usize>,
+    /// `k_C` of (54).
+    pub k_c: Option<f64>,
+    /// Wall time of the simulation (s).
+    pub wall_s: f64,
+    /// When the plant's integration failed (s).
+    pub plant_failure_time_s: Option<f64>,
+    /// The unguided twin.
+    pub unguided: TwinSummary,
+    /// The safety verdict ([`crate::truth::RunTruth::safety`]).
+    pub safe: Verdict,
+    /// The passivity verdict ([`passivity`]).
+    pub passive: Verdict,
+}
+
+impl Summary {
+    /// Whether both verdicts hold.
+    pub fn verdicts_hold(&self) -> bool {
+        self.safe.value && self.passive.value
+    }
+
+    /// The verdicts by name, `safe` then `passive`.
+    pub fn verdicts(&self) -> [(&'static str, &Verdict); 2] {
+        [("safe", &self.safe), ("passive", &self.passive)]
+    }
+
+    /// The dynamics form's name, as in the JSON (`exact`, `exact6`, `paper`, `kinematic`).
+    pub fn form_name(&self) -> String {
+        serde_json::to_value(self.form)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default()
+    }
+
+    /// The summary as a JSON value (maps ordered by key, non-finite numbers `null`).
+    pub fn to_json(&self) -> Result<serde_json::Value, serde_json::Error> {
+        serde_json::to_value(self)
+    }
+}
+
+/// `Some(x)` for a finite `x`.
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// Merges the steps whose status is [`StepStatus::Constrained`] into intervals `[t0, t1]`: `t0` is
+/// the time of the first step of a run of consecutive constrained steps, `t1` the time of its last
+/// plus `dt` (its command holds until then), so the lengths add up to the active time.
+pub fn active_intervals(samples: &[Sample], dt: f64) -> Vec<[f64; 2]> {
+    let mut out: Vec<[f64; 2]> = Vec::new();
+    let mut prev_active = false;
+    for s in samples {
+        let a = s.record.active();
+        let t = s.record.time;
+        if a {
+            match (prev_active, out.last_mut()) {
+                (true, Some(iv)) => iv[1] = t + dt,
+                _ => out.push([t, t + dt]),
+            }
+        }
+        prev_active = a;
+    }
+    out
+}
+
+/// The passivity verdict of a run: the tank never below `delta` (with [`TANK_TOLERANCE_J`]) and
+/// no step flagged `tank_limit` or `decomposition_failed`.
+pub fn passivity(s: &[Sample], delta: f64) -> Verdict {
+    let time_of = |k: usize| s[k].record.time;
+    let (tank_min, tank_min_k) = s
+        .iter()
+        .enumerate()
+        .map(|(k, x)| (x.record.tank_energy, k))
+        .fold((f64::INFINITY, 0), |b, c| if c.0 < b.0 { c } else { b });
+    let below = s
+        .iter()
+        .position(|x| x.record.tank_energy < delta - TANK_TOLERANCE_J);
+    let flagged = |flag: u32| {
+        let first = s.iter().position(|x| x.record.flags.has(flag));
+        let count = s.iter().filter(|x| x.record.flags.has(flag)).count();
+        first.map(|k| (k, count))
+    };
+    let mut reasons = Vec::new();
+    if let Some(k) = below {
+        reasons.push(format!(
+            "the tank fell below δ = {delta} J at t = {:.3} s ({} J)",
+            time_of(k),
+            s[k].record.tank_energy
+        ));
+    }
+    for (flag, name, what) in [
+        (
+            StepFlags::TANK_LIMIT,
+            "tank_limit",
+            "the tank could not pay for the stiffness variation",
+        ),
+        (
+            StepFlags::DECOMPOSITION_FAILED,
+            "decomposition_failed",
+            "no passive stiffness/damping variation explained the correction",
+        ),
+    ] {
+        if let Some((k, count)) = flagged(flag) {
+            reasons.push(format!(
+                "{what}: first {name} at t = {:.3} s ({count} steps)",
+                time_of(k)
+            ));
+        }
+    }
+    if reasons.is_empty() {
+        Verdict {
+            value: true,
+            reason: format!(
+                "tank ≥ δ = {delta} J throughout (min {tank_min:.4} J at t = {:.3} s); no step \
+                 flagged tank_limit or decomposition_failed",
+                s.get(tank_min_k).map_or(0.0, |x| x.record.time)
+            ),
+        }
+    } else {
+        Verdict {
+            value: false,
+            reason: reasons.join("; "),
+        }
+    }
+}
+
+/// The summary of a simulation, with the verdicts:
+/// - `safe`: [`crate::truth::RunTruth::safety`] of the guided run (no step with
+///   `‖Δρ‖ < D_s − 1 mm`, every distance and command finite, no fault, the plant integrated to the
+///   end);
+/// - `passive`: [`passivity`] (the tank never below `δ`, no step flagged `tank_limit` or
+///   `decomposition_failed`).
+pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
+    let s = &sim.guided.samples;
+    let dt = sim.settings.dt;
+    let n = s.len();
+    let expected = expected_steps(scenario);
+    let truth = RunTruth::from_tools(
+        &sim.guided_tool,
+        s,
+        &sim.obstacles,
+        sim.guided.plant_failure,
+        expected,
+    );
+    let twin = RunTruth::from_tools(
+        &sim.unguided_tool,
+        &sim.unguided.samples,
+        &sim.obstacles,
+        sim.unguided.plant_failure,
+        expected,
+    );
+    let active_steps = s.iter().filter(|x| x.record.active()).count();
+
+    // K' and D' exist only for steps that did not fault (a fault's record holds zeros).
+    let regular = || {
+        s.iter()
+            .filter(|x| !matches!(x.record.status, StepStatus::Fault(_)))
+    };
+    let k_trans = || regular().flat_map(|x| (0..3).map(move |i| x.record.k_prime[(i, i)]));
+    let k_min = k_trans().fold(f64::INFINITY, f64::min);
+    let k_max = k_trans().fold(f64::NEG_INFINITY, f64::max);
+    let d_max = regular()
+        .flat_map(|x| (0..3).map(move |i| x.record.d_prime[(i, i)]))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let tank_min = s
+        .iter()
+        .map(|x| x.record.tank_energy)
+        .fold(f64::INFINITY, |b, c| if c < b { c } else { b });
+    let max_abs_tau = s.iter().map(|x| x.tau.amax()).fold(0.0, f64::max);
+    let max_rate = s
+        .iter()
+        .map(|x| x.record.max_torque_rate)
+        .fold(0.0, f64::max);
+    let flags = StepFlags(s.iter().fold(0, |a, x| a | x.record.flags.0));
+    let flags_seen: Vec<String> = if flags.0 == 0 {
+        Vec::new()
+    } else {
+        flags.names().split('|').map(String::from).collect()
+    };
+    let mut statuses_seen = BTreeMap::new();
+    for x in s {
+        *statuses_seen
+            .entry(x.record.status.name().to_string())
+            .or_default() += 1;
+    }
+    let safety = truth.safety();
+    let obstacles = sim
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let Obstacle::Sphere(sp) = o;
+            ObstacleSummary {
+                shape: Shape::Sphere,
+                center_m: sp.center,
+                safety_distance_m: sp.safety_distance,
+                closest: MinMargin::of(truth.closest_per_obstacle.get(i).copied()),
+            }
+        })
+        .collect();
+    Summary {
+        name: scenario.file.name.clone(),
+        scenario: ScenarioInfo {
+            name: scenario.file.name.clone(),
+            source: scenario.source.clone(),
+            description: scenario.file.description.clone(),
+        },
+        form: sim.form(),
+        seed: scenario.file.seed,
+        dt_s: dt,
+        steps: n,
+        duration_s: n as f64 * dt,
+        obstacles,
+        min_h: truth.min_h.and_then(|b| finite(b.h)),
+        min_h_time_s: truth.min_h.and_then(|b| finite(b.time_s)),
+        closest: MinMargin::of(truth.closest),
+        active_intervals: active_intervals(s, dt)
+            .into_iter()
+            .map(|[a, b]| Interval(a, b))
+            .collect(),
+        active_steps,
+        active_time_s: active_steps as f64 * dt,
+        stiffness: StiffnessRange {
+            k_nominal: [
+                sim.settings.stiffness[0],
+                sim.settings.stiffness[1],
+                sim.settings.stiffness[2],
+            ],
+            k_min: finite(k_min),
+            k_max: finite(k_max),
+            d_max: finite(d_max),
+        },
+        min_tank_energy: finite(tank_min),
+        delta: sim.settings.tank.lower_bound,
+        max_abs_tau: finite(max_abs_tau),
+        max_abs_tau_rate: finite(max_rate),
+        effort_limit_exceeded_steps: s
+            .iter()
+            .filter(|x| x.record.flags.has(StepFlags::EFFORT_LIMIT))
+            .count(),
+        qp_time_ns: Percentiles::of(s.iter().map(|x| x.record.qp_time_ns).collect()),
+        step_time_ns: Percentiles::of(s.iter().map(|x| x.step_ns).collect()),
+        flags_seen,
+        statuses_seen,
+        k_c: finite(sim.guided.k_c),
+        wall_s: sim.wall_s,
+        plant_failure_time_s: truth.plant_failure.and_then(|p| finite(p.time_s)),
+        unguided: TwinSummary {
+            closest: MinMargin::of(twin.closest),
+            min_h: twin.min_h.and_then(|b| finite(b.h)),
+            active_time_s: sim
+                .unguided
+                .samples
+                .iter()
+                .filter(|x| x.record.active())
+                .count() as f64
+                * dt,
+        },
+        safe: Verdict {
+            value: safety.is_safe(),
+            reason: safety.reason(),
+        },
+        passive: passivity(s, sim.settings.tank.lower_bound),
+    }
+}
+
+/// Writes the summary as pretty JSON (keys sorted), with a final newline.
+pub fn write_summary_json(path: &Path, summary: &Summary) -> Result<(), OutputError> {
+    let mut text = summary
+        .to_json()
+        .and_then(|v| serde_json::to_string_pretty(&v))
+        .map_err(|e| OutputError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        })?;
+    text.push('\n');
+    std::fs::write(path, text).map_err(io_error(path))
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::output::figure_data;
+    use crate::simulate::simulate;
+    use crate::truth::SAFE_TOLERANCE_M;
+
+    /// 0.5 s: the hand grasps at once and pulls the tool toward a sphere 10 cm beside its start
+    /// (5 cm margin).
+    pub(crate) const SHORT: &str = r#"
+name = "short"
+duration = 0.5
+[[obstacles]]
+shape = "sphere"
+center_from_start = [0.0, 0.1, 0.0]
+safety_distance = 0.05
+[operator.hand]
+grasp = 0.0
+release = 0.5
+ramp = 0.1
+target = { obstacle = 0 }
+"#;
+
+    #[test]
+    fn short_run_summary() {
+        let sc = Scenario::from_str(SHORT, "short.toml", None).unwrap();
+        let mut seen = Vec::new();
+        let sim = simulate(&sc, |p| seen.push(p)).unwrap();
+        assert_eq!(seen, [0.0, 0.5, 1.0]);
+        assert_eq!(sim.guided.samples.len(), 500);
+        assert_eq!(sim.unguided.samples.len(), 500);
+
+        let v = summary(&sim, &sc);
+        assert_eq!(v.steps, 500);
+        assert_eq!(v.form, DynamicsForm::Exact);
+        assert_eq!(v.scenario.name, "short");
+        assert!((v.duration_s - 0.5).abs() < 1e-12);
+        // The push is stopped: constrained steps, a stiffened spring, and no intrusion.
+        let active = v.active_time_s;
+        assert!(active > 0.0, "{v:#?}");
+        let total: f64 = v.active_intervals.iter().map(|iv| iv.end() - iv.start()).sum();
+        assert!((total - active).abs() < 1e-9);
+        let margin = v.closest.min_margin_m.unwrap();
+        assert!(margin > -SAFE_TOLERANCE_M);
+        // One obstacle: its closest approach is the run's.
+        assert_eq!(v.obstacles[0].closest, v.closest);
+        assert!(v.stiffness.k_max.unwrap() > 250.0);
+        // K' stays positive definite (it may soften an axis as well as stiffen one).
+        let k_min = v.stiffness.k_min.unwrap();
+        assert!(k_min > 0.0 && k_min <= 250.0);
+        assert!(v.safe.value, "{v:#?}");
+        assert!(v.passive.value, "{v:#?}");
+        assert!(v.verdicts_hold());
+        // Without the push the tool stays farther away.
+        assert!(v.unguided.closest.min_margin_m.unwrap() > margin);
+        assert_eq!(v.statuses_seen["constrained"], v.active_steps);
+        let st = &v.step_time_ns;
+        assert!(st.p50.unwrap() <= st.p99.unwrap());
+        assert!(st.p99.unwrap() <= st.max.unwrap());
+
+        // The JSON reads back to the same summary.
+        let text = serde_json::to_string(&v.to_json().unwrap()).unwrap();
+        let back: Summary = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, v);
+
+        let fd = figure_data(&sim);
+        fd.validate().unwrap();
+        let s = &sim.guided.samples[100];
+        assert_eq!(fd.tau_un[2][100], s.tau_nominal[2]);
+    }
+
+    #[test]
+    fn intervals_merge_consecutive_steps() {
+        let sc = Scenario::from_str(SHORT, "short.toml", None).unwrap();
+        let sim = simulate(&sc, |_| {}).unwrap();
+        let mut samples: Vec<Sample> = sim.guided.samples[..6].to_vec();
+        for (k, s) in samples.iter_mut().enumerate() {
+            s.record.time = k as f64 * 0.001;
+            s.record.status = if [1, 2, 4].contains(&k) {
+                StepStatus::Constrained
+            } else {
+                StepStatus::Nominal
+            };
+        }
+        let iv = active_intervals(&samples, 0.001);
+        assert_eq!(iv.len(), 2);
+        assert!((iv[0][0] - 0.001).abs() < 1e-15 && (iv[0][1] - 0.003).abs() < 1e-15);
+        assert!((iv[1][0] - 0.004).abs() < 1e-15 && (iv[1][1] - 0.005).abs() < 1e-15);
+    }
+
+    #[test]
+    fn verdicts_fail_with_reasons() {
+        let sc = Scenario::from_str(SHORT, "short.toml", None).unwrap();
+        let mut sim = simulate(&sc, |_| {}).unwrap();
+        // An intrusion of 2 mm at step 300 and a tank_limit flag at step 200.
+        let Obstacle::Sphere(sp) = sim.obstacles[0];
+        sim.guided_tool[300].distance[0] = sp.safety_distance - 0.002;
+        sim.guided.samples[200]
+            .record
+            .flags
+            .set(StepFlags::TANK_LIMIT);
+        let v = summary(&sim, &sc);
+        assert!(!v.safe.value);
+        let r = &v.safe.reason;
+        assert!(
+            r.contains("t = 0.300 s") && r.contains("2.00 mm inside"),
+            "{r}"
+        );
+        assert!(!v.passive.value);
+        let r = &v.passive.reason;
+        assert!(r.contains("tank_limit at t = 0.200 s"), "{r}");
+        assert!(!v.verdicts_hold());
+    }
+
+    /// Every key of a serialised summary, as `a.b` paths (array elements as `a[]`).
+    fn keys(v: &serde_json::Value, prefix: &str, out: &mut std::collections::BTreeSet<String>) {
+        match v {
+            serde_json::Value::Object(m) => {
+                for (k, sub) in m {
+                    let p = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    out.insert(p.clone());
+                    // `statuses_seen` maps status names to counts: its keys are data.
+                    if p != "statuses_seen" {
+                        keys(sub, &p, out);
+                    }
+                }
+            }
+            serde_json::Value::Array(a) => {
+                for sub in a {
+                    keys(sub, &format!("{prefix}[]"), out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The keys listed in `docs/summary-keys.md`: the first cell of each table row, in backticks.
+    fn documented_keys() -> std::collections::BTreeSet<String> {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/summary-keys.md");
+        let doc = std::fs::read_to_string(path).unwrap();
+        doc.lines()
+            .filter(|l| l.starts_with("| `"))
+            .map(|l| l.split('`').nth(1).unwrap().to_string())
+            .collect()
+    }
+
+    #[test]
+    fn documented_keys_are_the_serialised_keys() {
+        let sc = Scenario::from_str(SHORT, "short.toml", None).unwrap();
+        let sim = simulate(&sc, |_| {}).unwrap();
+        let mut v = summary(&sim, &sc);
+        let mut found = std::collections::BTreeSet::new();
+        keys(&v.to_json().unwrap(), "", &mut found);
+        // `note` appears only when a duration was not measured.
+        v.qp_time_ns = Percentiles::of(vec![0; 3]);
+        v.step_time_ns = Percentiles::of(Vec::new());
+        keys(&v.to_json().unwrap(), "", &mut found);
+        assert_eq!(found, documented_keys());
+    }
+}

@@ -1,0 +1,519 @@
+//! Ground truth of a run: what the plant really did, recomputed from its state, and the one
+//! definition of "safe".
+//!
+//! The controller's record says what the controller *believed*. The truth here is recomputed from
+//! the plant's `(q, q̇)` of every step: forward kinematics of the plant's model gives the tool
+//! position `ρ` and velocity `v`, and from them the distance `‖ρ − ρ_o‖` to every obstacle and the
+//! barrier value `h` (31) ([`barrier_value`]). A step that faulted before evaluating the barrier
+//! still counts. For a regular step both agree to rounding (the controller reads the same `q`,
+//! `q̇`; only the plant's inertias may differ from the controller's model, not its kinematics).
+//!
+//! **Safe.** A run is safe ([`RunTruth::safety`]) iff none of [`Unsafe`] happened:
+//! - no step came closer to an obstacle than `D_s − `[`SAFE_TOLERANCE_M`] (`‖Δρ‖ − D_s <
+//!   −1 mm`),
+//! - every distance and barrier value is finite (a non-finite tool state is not safe),
+//! - every commanded torque is finite,
+//! - no step ended in a fault status (the controller fell back to its safe command, so the safety
+//!   filter was not in force),
+//! - the plant integrated to the end (all the scenario's steps were simulated).
+
+use crate::run::{RunResult, Sample};
+use crate::scenario::Scenario;
+use nalgebra::Vector3;
+use safeteach::barrier::sphere::barrier_value;
+use safeteach::{Obstacle, StepStatus, MAX_OBSTACLES};
+use safeteach_dynamics::{forward_kinematics_velocity, Data, Model};
+use std::fmt;
+
+/// Tolerance of the safety verdict: a step closer than `D_s − SAFE_TOLERANCE_M` to an obstacle's
+/// centre is unsafe (m). It absorbs the discretisation of the 1 ms loop (the barrier holds in
+/// continuous time; the plant moves between two samples), not a modelling error.
+pub const SAFE_TOLERANCE_M: f64 = 1e-3;
+
+/// The true tool state of one step, from the plant's `(q, q̇)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToolState {
+    /// Tool position `ρ` (m, base frame).
+    pub rho: Vector3<f64>,
+    /// Tool linear velocity `v` (m/s, base frame).
+    pub v: Vector3<f64>,
+    /// `‖ρ − ρ_o‖` per obstacle (m); entries past the number of obstacles are 0.
+    pub distance: [f64; MAX_OBSTACLES],
+    /// `h` (31) per obstacle (m/s); entries past the number of obstacles are 0.
+    pub h: [f64; MAX_OBSTACLES],
+}
+
+/// The safety distance `D_s` (25) of an obstacle (m).
+pub fn safety_distance(o: &Obstacle) -> f64 {
+    match o {
+        Obstacle::Sphere(s) => s.safety_distance,
+    }
+}
+
+/// The true tool state of every sample: forward kinematics of `model` (the plant's) at the
+/// sample's `(q, q̇)`, distances and barrier values `h` (31) with the class-K gain `a_br`, for the
+/// first [`MAX_OBSTACLES`] obstacles.
+pub fn tool_states(
+    model: &Model<6>,
+    samples: &[Sample],
+    obstacles: &[Obstacle],
+    a_br: f64,
+) -> Vec<ToolState> {
+    let mut data = Data::new(model);
+    samples
+        .iter()
+        .map(|s| {
+            forward_kinematics_velocity(model, &mut data, &s.q, &s.qd);
+            let rho = data.o_t_ee.translation.vector;
+            let tv = data.tool_velocity;
+            let v = Vector3::new(tv[0], tv[1], tv[2]);
+            let mut st = ToolState {
+                rho,
+                v,
+                distance: [0.0; MAX_OBSTACLES],
+                h: [0.0; MAX_OBSTACLES],
+            };
+            for (i, o) in obstacles.iter().enumerate().take(MAX_OBSTACLES) {
+                let Obstacle::Sphere(sp) = o;
+                st.distance[i] = (rho - Vector3::from(sp.center)).norm();
+                st.h[i] = barrier_value(sp, a_br, &rho, &v);
+            }
+            st
+        })
+        .collect()
+}
+
+/// A margin `‖Δρ‖ − D_s` to one obstacle at one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Approach {
+    /// `‖ρ − ρ_o‖ − D_s` (m); negative inside the `D_s` sphere.
+    pub margin_m: f64,
+    /// Index of the step.
+    pub step: usize,
+    /// Time of the step (s).
+    pub time_s: f64,
+    /// Index of the obstacle (as in the scenario).
+    pub obstacle: usize,
+}
+
+/// A barrier value `h` (31) of one obstacle at one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BarrierAt {
+    /// `h` (m/s); negative outside the safe set.
+    pub h: f64,
+    /// Index of the step.
+    pub step: usize,
+    /// Time of the step (s).
+    pub time_s: f64,
+    /// Index of the obstacle.
+    pub obstacle: usize,
+}
+
+/// A step and its time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepAt {
+    /// Index of the step.
+    pub step: usize,
+    /// Time of the step (s).
+    pub time_s: f64,
+}
+
+/// The measured ground truth of one run, everything the safety verdict is made of.
+///
+/// Minima take the first step (then the first obstacle) that attains them; a NaN is the worst
+/// value (it is kept as the minimum from the first NaN on, and it makes the run unsafe).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunTruth {
+    /// Steps simulated.
+    pub steps: usize,
+    /// Steps the scenario asked for (`round(duration / dt)`).
+    pub expected_steps: usize,
+    /// Number of obstacles measured (at most [`MAX_OBSTACLES`]).
+    pub obstacles: usize,
+    /// Smallest margin over steps and obstacles (`None` without obstacles or steps).
+    pub closest: Option<Approach>,
+    /// Smallest margin of each obstacle (empty without steps).
+    pub closest_per_obstacle: Vec<Approach>,
+    /// Smallest `h` over steps and obstacles.
+    pub min_h: Option<BarrierAt>,
+    /// First step (and the first obstacle at it) with margin `< −SAFE_TOLERANCE_M`.
+    pub first_intrusion: Option<Approach>,
+    /// First step with a non-finite distance or `h`.
+    pub first_non_finite_state: Option<StepAt>,
+    /// First step whose commanded torque is not finite.
+    pub first_non_finite_command: Option<StepAt>,
+    /// First step that ended in a fault status, and that status.
+    pub first_fault: Option<(StepAt, StepStatus)>,
+    /// Step at which the plant's integration failed (the run stopped after it).
+    pub plant_failure: Option<StepAt>,
+}
+
+/// `a` replaces the minimum `best` if it is smaller, or NaN where `best` is not.
+fn worse(a: f64, best: Option<f64>) -> bool {
+    match best {
+        None => true,
+        Some(b) => a < b || (a.is_nan() && !b.is_nan()),
+    }
+}
+
+impl RunTruth {
+    /// Measures a run of `scenario` (its plant model, obstacles, `a_br` and duration): the tool
+    /// states ([`tool_states`]) and then [`RunTruth::from_tools`]. This is the whole ground truth
+    /// of a run for callers that do not keep the per-step tool states (the sweep).
+    pub fn measure(scenario: &Scenario, run: &RunResult) -> RunTruth {
+        let tools = tool_states(
+            &scenario.plant_model,
+            &run.samples,
+            &scenario.obstacles,
+            scenario.file.controller.a_br,
+        );
+        RunTruth::from_tools(
+            &tools,
+            &run.samples,
+            &scenario.obstacles,
+            run.plant_failure,
+            expected_steps(scenario),
+        )
+    }
+
+    /// The ground truth from the tool states of a run (`tools[k]` of `samples[k]`).
+    pub fn from_tools(
+        tools: &[ToolState],
+        samples: &[Sample],
+        obstacles: &[Obstacle],
+        plant_failure: Option<usize>,
+        expected_steps: usize,
+    ) -> RunTruth {
+        let m = obstacles.len().min(MAX_OBSTACLES);
+        let at = |step: usize| StepAt {
+            step,
+            time_s: samples.get(step).map_or(f64::NAN, |s| s.record.time),
+        };
+        let mut truth = RunTruth {
+            steps: samples.len(),
+            expected_steps,
+            obstacles: m,
+            closest: None,
+            closest_per_obstacle: Vec::new(),
+            min_h: None,
+            first_intrusion: None,
+            first_non_finite_state: None,
+            first_non_finite_command: None,
+            first_fault: None,
+            plant_failure: plant_failure.map(at),
+        };
+        let mut per: Vec<Option<Approach>> = vec![None; m];
+        for (k, (t, s)) in tools.iter().zip(samples).enumerate() {
+            let time_s = s.record.time;
+            for (i, o) in obstacles.iter().enumerate().take(m) {
+                let a = Approach {
+                    margin_m: t.distance[i] - safety_distance(o),
+                    step: k,
+                    time_s,
+                    obstacle: i,
+                };
+                if worse(a.margin_m, truth.closest.map(|c| c.margin_m)) {
+                    truth.closest = Some(a);
+                }
+                if worse(a.margin_m, per[i].map(|c| c.margin_m)) {
+                    per[i] = Some(a);
+                }
+                if worse(t.h[i], truth.min_h.map(|b| b.h)) {
+                    truth.min_h = Some(BarrierAt {
+                        h: t.h[i],
+                        step: k,
+                        time_s,
+                        obstacle: i,
+                    });
+                }
+                if truth.first_intrusion.is_none() && a.margin_m < -SAFE_TOLERANCE_M {
+                    truth.first_intrusion = Some(a);
+                }
+                if truth.first_non_finite_state.is_none()
+                    && !(t.distance[i].is_finite() && t.h[i].is_finite())
+                {
+                    truth.first_non_finite_state = Some(at(k));
+                }
+            }
+        }
+        truth.closest_per_obstacle = per.into_iter().flatten().collect();
+        truth.first_non_finite_command = samples
+            .iter()
+            .position(|s| !s.tau.iter().all(|x| x.is_finite()))
+            .map(at);
+        truth.first_fault = samples
+            .iter()
+            .position(|s| matches!(s.record.status, StepStatus::Fault(_)))
+            .map(|k| (at(k), samples[k].record.status));
+        truth
+    }
+
+    /// The safety verdict: every reason the run is not safe, in the order of [`Unsafe`]'s
+    /// variants (empty: safe).
+    pub fn safety(&self) -> Safety {
+        let mut failures = Vec::new();
+        if let Some(a) = self.first_intrusion {
+            failures.push(Unsafe::Intrusion(a));
+        }
+        if let Some(s) = self.first_non_finite_state {
+            failures.push(Unsafe::NonFiniteState(s));
+        }
+        if let Some(s) = self.first_non_finite_command {
+            failures.push(Unsafe::NonFiniteCommand(s));
+        }
+        if let Some((s, status)) = self.first_fault {
+            failures.push(Unsafe::Fault(s, status));
+        }
+        if let Some(s) = self.plant_failure {
+            failures.push(Unsafe::PlantFailure(s));
+        } else if self.steps < self.expected_steps {
+            failures.push(Unsafe::Truncated {
+                steps: self.steps,
+                expected: self.expected_steps,
+            });
+        }
+        Safety {
+            failures,
+            closest: self.closest,
+            obstacles: self.obstacles,
+            steps: self.steps,
+        }
+    }
+}
+
+/// The number of control steps a run of `scenario` simulates when nothing stops it early.
+pub fn expected_steps(scenario: &Scenario) -> usize {
+    (scenario.file.duration / scenario.file.controller.dt).round() as usize
+}
+
+/// Why a run is not safe (each the first occurrence).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Unsafe {
+    /// The tool came closer than `D_s − SAFE_TOLERANCE_M` to an obstacle.
+    Intrusion(Approach),
+    /// A distance or barrier value was not finite.
+    NonFiniteState(StepAt),
+    /// A commanded torque was not finite.
+    NonFiniteCommand(StepAt),
+    /// A step ended in a fault status.
+    Fault(StepAt, StepStatus),
+    /// The plant's integration failed; the run stopped there.
+    PlantFailure(StepAt),
+    /// Fewer steps than the scenario's were simulated (without a plant failure).
+    Truncated {
+        /// Steps simulated.
+        steps: usize,
+        /// Steps the scenario asked for.
+        expected: usize,
+    },
+}
+
+impl fmt::Display for Unsafe {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Unsafe::Intrusion(a) => write!(
+                f,
+                "at t = {:.3} s the tool was {:.2} mm inside the D_s sphere of obstacle {} \
+                 (tolerance {} mm)",
+                a.time_s,
+                -a.margin_m * 1e3,
+                a.obstacle,
+                SAFE_TOLERANCE_M * 1e3
+            ),
+            Unsafe::NonFiniteState(s) => write!(
+                f,
+                "non-finite tool distance or barrier value at t = {:.3} s",
+                s.time_s
+            ),
+            Unsafe::NonFiniteCommand(s) => {
+                write!(f, "non-finite torque commanded at t = {:.3} s", s.time_s)
+            }
+            Unsafe::Fault(s, status) => write!(
+                f,
+                "step at t = {:.3} s ended in status {}",
+                s.time_s,
+                status.name()
+            ),
+            Unsafe::PlantFailure(s) => write!(
+                f,
+                "the plant integration failed at t = {:.3} s; the run stopped there",
+                s.time_s
+            ),
+            Unsafe::Truncated { steps, expected } => {
+                write!(f, "only {steps} of {expected} steps were simulated")
+            }
+        }
+    }
+}
+
+/// The safety verdict of a run ([`RunTruth::safety`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Safety {
+    /// Every reason the run is not safe; empty when it is.
+    pub failures: Vec<Unsafe>,
+    /// The closest approach (for the reason of a safe run).
+    pub closest: Option<Approach>,
+    /// Number of obstacles.
+    pub obstacles: usize,
+    /// Steps simulated.
+    pub steps: usize,
+}
+
+impl Safety {
+    /// Whether the run is safe.
+    pub fn is_safe(&self) -> bool {
+        self.failures.is_empty()
+    }
+
+    /// One line: for a safe run the closest approach, else every failure (`; `-separated).
+    pub fn reason(&self) -> String {
+        if !self.is_safe() {
+            return self
+                .failures
+                .iter()
+                .map(Unsafe::to_string)
+                .collect::<Vec<_>>()
+                .join("; ");
+        }
+        let closest = match self.closest {
+            Some(a) => format!(
+                "closest approach {:+.2} mm from the D_s sphere{} at t = {:.3} s",
+                a.margin_m * 1e3,
+                if self.obstacles > 1 {
+                    format!(" of obstacle {}", a.obstacle)
+                } else {
+                    String::new()
+                },
+                a.time_s
+            ),
+            None => "no obstacles".into(),
+        };
+        format!(
+            "{closest} (limit −{} mm); all {} commands finite; no fault",
+            SAFE_TOLERANCE_M * 1e3,
+            self.steps
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use safeteach::{FaultReason, Sphere};
+
+    /// `n` samples 1 ms apart from a real run (nominal status, finite torques); the tool states
+    /// are made up by each test.
+    fn samples(n: usize) -> Vec<Sample> {
+        let toml = format!("name = \"tiny\"\nduration = {}\n", n as f64 * 1e-3);
+        let sc = Scenario::from_str(&toml, "tiny.toml", None).unwrap();
+        let r = crate::run::run(&sc, &crate::run::RunOptions::default()).unwrap();
+        assert_eq!(r.samples.len(), n);
+        let mut s = r.samples;
+        for x in &mut s {
+            x.record.status = StepStatus::Nominal;
+        }
+        s
+    }
+
+    /// Tool states whose distance to the one obstacle is `d[k]` (h = 1).
+    fn tools(d: &[f64]) -> Vec<ToolState> {
+        d.iter()
+            .map(|&x| {
+                let mut distance = [0.0; MAX_OBSTACLES];
+                let mut h = [0.0; MAX_OBSTACLES];
+                distance[0] = x;
+                h[0] = 1.0;
+                ToolState {
+                    rho: Vector3::zeros(),
+                    v: Vector3::zeros(),
+                    distance,
+                    h,
+                }
+            })
+            .collect()
+    }
+
+    const DS: f64 = 0.05;
+
+    fn obstacle() -> Vec<Obstacle> {
+        vec![Obstacle::Sphere(Sphere {
+            center: [0.0; 3],
+            safety_distance: DS,
+        })]
+    }
+
+    fn truth(d: &[f64], s: &[Sample]) -> RunTruth {
+        RunTruth::from_tools(&tools(d), s, &obstacle(), None, s.len())
+    }
+
+    #[test]
+    fn tolerance_edge() {
+        let s = samples(3);
+        // 0.9 mm inside D_s: within the tolerance, safe; the closest approach is reported.
+        let t = truth(&[0.1, DS - 0.9e-3, 0.1], &s);
+        let v = t.safety();
+        assert!(v.is_safe(), "{v:?}");
+        let c = t.closest.unwrap();
+        assert_eq!((c.step, c.obstacle), (1, 0));
+        assert!((c.margin_m + 0.9e-3).abs() < 1e-15);
+        assert!(v.reason().starts_with("closest approach -0.90 mm"), "{}", v.reason());
+        // 1.1 mm inside: unsafe, at that step.
+        let t = truth(&[0.1, 0.1, DS - 1.1e-3], &s);
+        let v = t.safety();
+        assert!(!v.is_safe());
+        assert!(matches!(v.failures[..], [Unsafe::Intrusion(a)] if a.step == 2));
+        assert!(v.reason().contains("1.10 mm inside"), "{}", v.reason());
+    }
+
+    #[test]
+    fn a_fault_is_not_safe() {
+        let mut s = samples(4);
+        s[2].record.status = StepStatus::Fault(FaultReason::ImplausibleInput);
+        // Far from the obstacle, every command finite: unsafe only because of the fault.
+        let v = truth(&[0.2; 4], &s).safety();
+        assert!(!v.is_safe());
+        assert!(matches!(v.failures[..], [Unsafe::Fault(at, _)] if at.step == 2));
+        assert_eq!(
+            v.reason(),
+            "step at t = 0.002 s ended in status fault:implausible_input"
+        );
+    }
+
+    #[test]
+    fn non_finite_commands_states_and_short_runs_are_not_safe() {
+        let mut s = samples(4);
+        s[1].tau[3] = f64::NAN;
+        let v = truth(&[0.2; 4], &s).safety();
+        assert!(matches!(v.failures[..], [Unsafe::NonFiniteCommand(at)] if at.step == 1));
+
+        let s = samples(4);
+        let t = truth(&[0.2, f64::NAN, 0.1, 0.2], &s);
+        // A NaN is the worst margin and stays the minimum.
+        assert!(t.closest.unwrap().margin_m.is_nan() && t.closest.unwrap().step == 1);
+        assert!(matches!(t.safety().failures[..], [Unsafe::NonFiniteState(at)] if at.step == 1));
+
+        let s = samples(3);
+        let t = RunTruth::from_tools(&tools(&[0.2; 3]), &s, &obstacle(), None, 5);
+        assert!(matches!(
+            t.safety().failures[..],
+            [Unsafe::Truncated {
+                steps: 3,
+                expected: 5
+            }]
+        ));
+        let t = RunTruth::from_tools(&tools(&[0.2; 3]), &s, &obstacle(), Some(2), 5);
+        assert!(matches!(t.safety().failures[..], [Unsafe::PlantFailure(at)] if at.step == 2));
+    }
+
+    #[test]
+    fn minima_take_the_first_step_that_attains_them() {
+        let s = samples(4);
+        let t = truth(&[0.2, 0.1, 0.1, 0.3], &s);
+        assert_eq!(t.closest.unwrap().step, 1);
+        assert_eq!(t.closest_per_obstacle.len(), 1);
+        assert_eq!(t.min_h.unwrap().step, 0);
+        let none = RunTruth::from_tools(&tools(&[0.2; 4]), &s, &[], None, 4);
+        assert!(none.closest.is_none() && none.min_h.is_none());
+        assert_eq!(none.safety().reason(), "no obstacles (limit −1 mm); all 4 commands finite; no fault");
+    }
+}
