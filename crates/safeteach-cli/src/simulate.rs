@@ -145,7 +145,12 @@ fn human_summary(s: &Summary, out: &Path, report: &Path, wall: f64) -> String {
             s.active_time_s
         )
     });
-    let k: Vec<String> = s.stiffness.k_nominal.iter().map(|x| json_number(*x)).collect();
+    let k: Vec<String> = s
+        .stiffness
+        .k_nominal
+        .iter()
+        .map(|x| json_number(*x))
+        .collect();
     lines.push(format!(
         "K'           {} … {} N/m (translational diagonal; K = {} N/m)",
         fmt_or(s.stiffness.k_min, |x| format!("{x:.1}")),

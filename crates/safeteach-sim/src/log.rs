@@ -145,7 +145,6 @@ fn write_log<W: Write>(w: &mut W, sim: &Simulation) -> std::io::Result<()> {
     Ok(())
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -227,5 +226,4 @@ mod tests {
         number(&mut v, f64::NAN).unwrap();
         assert_eq!(v, b"NaN");
     }
-
 }

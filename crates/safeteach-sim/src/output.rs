@@ -17,7 +17,9 @@ use std::path::{Path, PathBuf};
 
 pub use crate::log::{log_columns, write_log_csv};
 pub use crate::simulate::{simulate, Simulation};
-pub use crate::summary::{active_intervals, summary, write_summary_json, Summary, TANK_TOLERANCE_J};
+pub use crate::summary::{
+    active_intervals, summary, write_summary_json, Summary, TANK_TOLERANCE_J,
+};
 pub use crate::truth::{ToolState, SAFE_TOLERANCE_M};
 
 /// What can go wrong while simulating or writing the outputs.
@@ -114,4 +116,3 @@ pub fn write_figures_and_report(
     let report = write_report(dir, summary, &files)?;
     Ok((files, report))
 }
-

@@ -193,7 +193,7 @@ fn row(h: &mut String, quantity: &str, value: &str, unit: &str, note: &str) {
 }
 
 fn headline_table(h: &mut String, s: &Summary) {
-    h.push_str("<table class=\"headline\">\n<thead><tr><th>quantity</th><th>value</th><th>unit</th><th></th></tr></thead>\n<tbody>\n");
+    h.push_str("<table class=\"headline\">\n<thead><tr><th>quantity</th><th>value</th><th>unit</th><th>when / note</th></tr></thead>\n<tbody>\n");
     row(
         h,
         "closest approach ‖ρ − ρ<sub>o</sub>‖ − D<sub>s</sub>",
@@ -246,14 +246,14 @@ fn headline_table(h: &mut String, s: &Summary) {
         "virtual stiffness K′ (translational diagonal)",
         &format!("{} … {}", fixed(k.k_min, 1.0, 1), fixed(k.k_max, 1.0, 1)),
         "N/m",
-        &format!(
-            "nominal K = {}",
-            k.k_nominal
-                .iter()
-                .map(|x| format!("{x:.1}"))
-                .collect::<Vec<_>>()
-                .join(" / ")
-        ),
+        &format!("nominal K = {}", {
+            let k: Vec<String> = k.k_nominal.iter().map(|x| format!("{x:.1}")).collect();
+            if k.windows(2).all(|w| w[0] == w[1]) {
+                k[0].clone()
+            } else {
+                k.join(" / ")
+            }
+        }),
     );
     row(
         h,
@@ -269,7 +269,13 @@ fn headline_table(h: &mut String, s: &Summary) {
         "J",
         &format!("lower bound δ = {} J", s.delta),
     );
-    row(h, "largest |τ<sub>j</sub>|", &fixed(s.max_abs_tau, 1.0, 2), "Nm", "");
+    row(
+        h,
+        "largest |τ<sub>j</sub>|",
+        &fixed(s.max_abs_tau, 1.0, 2),
+        "Nm",
+        "",
+    );
     row(
         h,
         "largest |τ̇<sub>j</sub>|",
@@ -317,7 +323,11 @@ fn headline_table(h: &mut String, s: &Summary) {
         "plant integration failure",
         &s.plant_failure_time_s
             .map_or_else(|| "none".into(), |t| format!("{t:.3}")),
-        if s.plant_failure_time_s.is_some() { "s" } else { "" },
+        if s.plant_failure_time_s.is_some() {
+            "s"
+        } else {
+            ""
+        },
         "",
     );
     h.push_str("</tbody>\n</table>\n");
@@ -351,12 +361,7 @@ fn run_table(h: &mut String, s: &Summary, generated: &str) {
         ("seed", s.seed.to_string()),
         (
             "steps",
-            format!(
-                "{} × {} ms = {:.3} s",
-                s.steps,
-                s.dt_s * 1e3,
-                s.duration_s
-            ),
+            format!("{} × {} ms = {:.3} s", s.steps, s.dt_s * 1e3, s.duration_s),
         ),
         ("safeteach version", env!("CARGO_PKG_VERSION").to_string()),
         ("date of the run", generated.to_string()),

@@ -529,7 +529,11 @@ target = { obstacle = 0 }
         // The push is stopped: constrained steps, a stiffened spring, and no intrusion.
         let active = v.active_time_s;
         assert!(active > 0.0, "{v:#?}");
-        let total: f64 = v.active_intervals.iter().map(|iv| iv.end() - iv.start()).sum();
+        let total: f64 = v
+            .active_intervals
+            .iter()
+            .map(|iv| iv.end() - iv.start())
+            .sum();
         assert!((total - active).abs() < 1e-9);
         let margin = v.closest.min_margin_m.unwrap();
         assert!(margin > -SAFE_TOLERANCE_M);

@@ -456,7 +456,11 @@ mod tests {
         let c = t.closest.unwrap();
         assert_eq!((c.step, c.obstacle), (1, 0));
         assert!((c.margin_m + 0.9e-3).abs() < 1e-15);
-        assert!(v.reason().starts_with("closest approach -0.90 mm"), "{}", v.reason());
+        assert!(
+            v.reason().starts_with("closest approach -0.90 mm"),
+            "{}",
+            v.reason()
+        );
         // 1.1 mm inside: unsafe, at that step.
         let t = truth(&[0.1, 0.1, DS - 1.1e-3], &s);
         let v = t.safety();
@@ -514,6 +518,9 @@ mod tests {
         assert_eq!(t.min_h.unwrap().step, 0);
         let none = RunTruth::from_tools(&tools(&[0.2; 4]), &s, &[], None, 4);
         assert!(none.closest.is_none() && none.min_h.is_none());
-        assert_eq!(none.safety().reason(), "no obstacles (limit −1 mm); all 4 commands finite; no fault");
+        assert_eq!(
+            none.safety().reason(),
+            "no obstacles (limit −1 mm); all 4 commands finite; no fault"
+        );
     }
 }

@@ -1,4 +1,4 @@
-//! Figures 2–5 and the HTML report, on synthetic data shaped like the paper's experiment: the operator
+//! Figures 2–5 on synthetic data shaped like the paper's experiment: the operator
 //! pulls the tool towards a sphere, it slides along the D_s sphere, h dips towards 0 and the stiffness
 //! rises while the constraint is active.
 
@@ -8,8 +8,6 @@ use std::time::Instant;
 use safeteach_sim::figures::{
     write_figures, FigureData, FigureError, FIG2_SIZE, FIG5_SIZE, FIG_SIZE,
 };
-use safeteach_sim::report::{verdict, write_report};
-use serde_json::json;
 
 const CENTRE: [f64; 3] = [0.55, 0.15, 0.30];
 const DS: f64 = 0.05;
@@ -228,23 +226,8 @@ fn png_size(path: &Path) -> (u32, u32) {
     size.unwrap()
 }
 
-fn summary() -> serde_json::Value {
-    json!({
-        "scenario": "egg-paper",
-        "safe": {"ok": true, "reason": "min h = 0.1412 m/s ≥ 0; closest approach 1.0 mm outside D_s"},
-        "passive": false,
-        "passive_reason": "tank energy fell to 0 at t = 3.2 s",
-        "steps": 10000,
-        "min_h": 0.014125,
-        "min_gap_m": 0.001,
-        "active_time_s": 0.917,
-        "qp_time_ns": {"p50": 412, "p99": 1830, "max": 9021},
-        "note": "<synthetic & escaped>"
-    })
-}
-
 #[test]
-fn writes_all_figures_and_the_report() {
+fn writes_all_figures() {
     let data = synthetic(6000);
     let dir = out_dir("all");
     let files = write_figures(&data, &dir).unwrap();
@@ -319,45 +302,6 @@ fn writes_all_figures_and_the_report() {
             );
         }
     }
-
-    let report = write_report(&dir, &summary(), &files).unwrap();
-    assert_eq!(report, dir.join("report.html"));
-    let html = std::fs::read_to_string(&report).unwrap();
-    assert!(html.starts_with("<!DOCTYPE html>"));
-    // Verdicts with their reasons, coloured.
-    assert!(html.contains("class=\"verdict ok\" id=\"verdict-safe\""));
-    assert!(html.contains("class=\"verdict bad\" id=\"verdict-passive\""));
-    assert!(html.contains("closest approach 1.0 mm outside D_s"));
-    assert!(html.contains("tank energy fell to 0 at t = 3.2 s"));
-    // Every figure: PNGs embedded, every file named.
-    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), 4);
-    for n in &names {
-        assert!(html.contains(n.as_str()), "report lacks {n}");
-    }
-    for cap in ["Fig. 2.", "Fig. 3.", "Fig. 4.", "Fig. 5."] {
-        assert!(html.contains(cap));
-    }
-    // Summary numbers, nested ones as sub-rows, units from suffixes, text escaped.
-    for v in [
-        "10000",
-        "0.014125",
-        "0.917",
-        "412",
-        "1830",
-        "9021",
-        "egg-paper",
-    ] {
-        assert!(html.contains(v), "report lacks {v}");
-    }
-    assert!(html.contains(
-        "<td class=\"key l1\">p99</td><td class=\"num\">1830</td><td class=\"unit\">ns</td>"
-    ));
-    assert!(html.contains("&lt;synthetic &amp; escaped&gt;"));
-    assert!(!html.contains("<synthetic"));
-    // Self-contained: nothing fetched from elsewhere.
-    for bad in ["http://", "https://", "<script", "@import", "url("] {
-        assert!(!html.contains(bad), "report contains {bad}");
-    }
 }
 
 #[test]
@@ -367,10 +311,8 @@ fn ten_thousand_steps_render_quickly() {
     let t0 = Instant::now();
     let files = write_figures(&data, &dir).unwrap();
     let figures = t0.elapsed();
-    let t1 = Instant::now();
-    write_report(&dir, &summary(), &files).unwrap();
-    let report = t1.elapsed();
-    eprintln!("10,000 steps: figures {figures:?} (8 files), report {report:?}");
+    assert_eq!(files.len(), 8);
+    eprintln!("10,000 steps: figures {figures:?} (8 files)");
     // Generous bound for slow CI machines; release builds take a fraction of a second.
     assert!(figures.as_secs_f64() < 10.0, "{figures:?}");
 }
@@ -469,14 +411,6 @@ fn unwritable_target_names_the_path() {
     let e = write_figures(&synthetic(100), &file).unwrap_err();
     assert!(matches!(e, FigureError::CreateDir { .. }), "{e}");
     assert!(e.to_string().contains("not-a-dir"), "{e}");
-    let e = write_report(&file, &summary(), &[]).unwrap_err();
-    assert!(e.to_string().contains("not-a-dir"), "{e}");
-    let missing = dir.join("missing.png");
-    let e = write_report(&dir, &summary(), &[missing]).unwrap_err();
-    assert!(
-        matches!(e, FigureError::Read { .. }) && e.to_string().contains("missing.png"),
-        "{e}"
-    );
 }
 
 #[test]
@@ -499,34 +433,4 @@ fn tiny_and_flat_data_still_draw() {
     assert!(s.contains("h, obstacle 2"));
     let s = std::fs::read_to_string(&files[7]).unwrap();
     assert!(s.contains("joint 7"));
-}
-
-#[test]
-fn verdict_shapes() {
-    let v = verdict(&json!({"safe": true, "safe_reason": "ok"}), "safe");
-    assert_eq!((v.ok, v.reasons), (Some(true), vec!["ok".to_string()]));
-    let v = verdict(
-        &json!({"verdicts": {"passive": {"pass": false, "reasons": ["a", "b"]}}}),
-        "passive",
-    );
-    assert_eq!(
-        (v.ok, v.reasons),
-        (Some(false), vec!["a".to_string(), "b".to_string()])
-    );
-    let v = verdict(
-        &json!({"safe": "FAIL", "reasons": {"safe": "entered"}}),
-        "safe",
-    );
-    assert_eq!(
-        (v.ok, v.reasons),
-        (Some(false), vec!["entered".to_string()])
-    );
-    let v = verdict(&json!({"other": 1}), "safe");
-    assert_eq!(v.ok, None);
-    // Not reported: grey.
-    let dir = out_dir("na");
-    let p = write_report(&dir, &json!({"steps": 3}), &[]).unwrap();
-    let html = std::fs::read_to_string(p).unwrap();
-    assert!(html.contains("class=\"verdict na\" id=\"verdict-safe\""));
-    assert!(html.contains("not reported"));
 }
