@@ -1,4 +1,4 @@
-//! The HTML report of a real (short) simulation: its order (verdicts, figures, numbers, obstacles,
+//! The HTML report of a real simulation (the egg experiment): its order (verdicts, figures, numbers, obstacles,
 //! what was run, the collapsed summary), rounding, escaping, that it is self-contained, and that a
 //! real browser (headless Chromium) renders it with its figures.
 
@@ -12,23 +12,6 @@ use safeteach_sim::scenario::Scenario;
 use safeteach_sim::simulate::simulate;
 use safeteach_sim::summary::{summary, Summary};
 
-/// 1 s: the hand grasps at once and pulls the tool toward a sphere 10 cm beside its start (5 cm
-/// margin), so the constraint becomes active.
-const SHORT: &str = r#"
-name = "short"
-description = "A short pull toward a sphere <synthetic & escaped>"
-duration = 1.0
-[[obstacles]]
-shape = "sphere"
-center_from_start = [0.0, 0.1, 0.0]
-safety_distance = 0.05
-[operator.hand]
-grasp = 0.0
-release = 1.0
-ramp = 0.1
-target = { obstacle = 0 }
-"#;
-
 /// A fresh directory under Cargo's temporary directory for integration tests.
 fn tmp(name: &str) -> PathBuf {
     let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
@@ -38,9 +21,11 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// Simulates [`SHORT`] and writes its figures and report into `dir`.
-fn short_report(dir: &Path) -> (Summary, Vec<PathBuf>, PathBuf) {
-    let sc = Scenario::from_str(SHORT, "short.toml", None).unwrap();
+/// Simulates the egg experiment (with HTML specials in its description) and writes its figures
+/// and report into `dir`.
+fn egg_report(dir: &Path) -> (Summary, Vec<PathBuf>, PathBuf) {
+    let mut sc = Scenario::egg().unwrap();
+    sc.file.description = "The egg <synthetic & escaped>".into();
     let sim = simulate(&sc, |_| {}).unwrap();
     let s = summary(&sim, &sc);
     let (files, report) = write_figures_and_report(dir, &sim, &s, true).unwrap();
@@ -56,7 +41,7 @@ fn pos(html: &str, needle: &str) -> usize {
 #[test]
 fn report_reads_in_order_with_rounded_numbers() {
     let dir = tmp("order");
-    let (s, files, report) = short_report(&dir);
+    let (s, files, report) = egg_report(&dir);
     assert!(s.verdicts_hold(), "{s:#?}");
     assert_eq!(files.len(), 8);
     let html = std::fs::read_to_string(&report).unwrap();
@@ -127,8 +112,8 @@ fn report_reads_in_order_with_rounded_numbers() {
     // What was run: scenario, file, form, seed, version, date.
     let run = &html[pos(&html, "What was run")..pos(&html, "<details>")];
     for needle in [
-        "<td>short</td>",
-        "<td>short.toml</td>",
+        "<td>egg</td>",
+        "<td>scenarios/egg.toml (built-in)</td>",
         "<td>exact</td>",
         &format!("<td>{}</td>", s.seed),
         &format!("<td>{}</td>", env!("CARGO_PKG_VERSION")),
@@ -152,7 +137,7 @@ fn report_reads_in_order_with_rounded_numbers() {
 #[test]
 fn a_failed_verdict_is_shown_as_failed() {
     let dir = tmp("fail");
-    let (mut s, files, _) = short_report(&dir);
+    let (mut s, files, _) = egg_report(&dir);
     s.safe.value = false;
     s.safe.reason = "at t = 0.300 s the tool was 2.00 mm inside".into();
     let html = std::fs::read_to_string(write_report(&dir, &s, &files).unwrap()).unwrap();
@@ -165,7 +150,7 @@ fn a_failed_verdict_is_shown_as_failed() {
 #[test]
 fn unwritable_target_names_the_path() {
     let dir = tmp("unwritable");
-    let (s, _, _) = short_report(&dir);
+    let (s, _, _) = egg_report(&dir);
     let file = dir.join("not-a-dir");
     std::fs::write(&file, "x").unwrap();
     let e = write_report(&file, &s, &[]).unwrap_err();
@@ -257,7 +242,7 @@ fn chromium_renders_the_report_with_its_figures() {
         return;
     };
     let dir = tmp("browser");
-    let (_, files, report) = short_report(&dir);
+    let (_, files, report) = egg_report(&dir);
     let html = std::fs::read_to_string(&report).unwrap();
     // A probe, in a copy of the page only: after load, list each image's decoded size.
     let probe = "<script>window.addEventListener('load', () => { const p = \
