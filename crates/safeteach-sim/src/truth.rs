@@ -523,4 +523,35 @@ mod tests {
             "no obstacles (limit −1 mm); all 4 commands finite; no fault"
         );
     }
+
+    /// The sweep measures the same truth: its minimum margin (with its time) and minimum `h` are
+    /// this module's, bit for bit, and it calls a violation what this module calls unsafe except
+    /// for faults and short runs, which it does not count.
+    #[test]
+    fn the_sweep_measures_the_same_truth() {
+        let sc = Scenario::egg().unwrap();
+        let form = safeteach::DynamicsForm::Exact;
+        let row = crate::sweep::measure(&sc, form).unwrap();
+        let r = crate::run::run(
+            &sc,
+            &crate::run::RunOptions {
+                form: Some(form),
+                time_steps: false,
+                ..crate::run::RunOptions::default()
+            },
+        )
+        .unwrap();
+        let t = RunTruth::measure(&sc, &r);
+        let c = t.closest.unwrap();
+        assert_eq!(c.margin_m.to_bits(), row.min_margin.to_bits());
+        assert_eq!(c.time_s.to_bits(), row.min_margin_time.to_bits());
+        assert_eq!(t.min_h.unwrap().h.to_bits(), row.min_h.to_bits());
+        let v = t.safety();
+        let counted_by_the_sweep = v
+            .failures
+            .iter()
+            .any(|f| !matches!(f, Unsafe::Fault(..) | Unsafe::Truncated { .. }));
+        assert_eq!(counted_by_the_sweep, row.violation);
+        assert!(v.is_safe(), "{v:?}");
+    }
 }
