@@ -258,7 +258,38 @@ pub fn run(args: &Args) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::dir_name;
+    use super::{dir_name, human_summary};
+    use safeteach_sim::summary::Summary;
+    use std::path::Path;
+
+    /// The egg experiment's `summary.json` as the previous (untyped) implementation wrote it.
+    const EGG_SUMMARY: &str = r#"{"active_intervals":[[2.5380000000000003,3.523]],"active_steps":985,"active_time_s":0.985,"d_max":31.622776601683793,"delta":0.1,"dt_s":0.001,"duration_s":6.0,"effort_limit_exceeded_steps":0,"flags_seen":[],"form":"exact","k_c":12880.803130935637,"k_max":3633.74704362621,"k_min":138.14493073698878,"k_nominal":[250.0,250.0,250.0],"max_abs_tau":23.37925847717134,"max_abs_tau_rate":143.8536159632253,"min_h":0.6230983135788408,"min_h_time_s":3.524,"min_margin_m":0.020353785947242548,"min_margin_time_s":3.539,"min_tank_energy":5.0,"name":"egg","obstacles":[{"center_m":[0.20689056659294117,0.19999999999999993,0.5368820523028393],"safety_distance_m":0.05,"shape":"sphere"}],"passive":{"reason":"tank ≥ δ = 0.1 J throughout (min 5.0000 J at t = 0.000 s); no step flagged tank_limit or decomposition_failed","value":true},"plant_failure_time_s":null,"qp_time_ns":{"max":933,"p50":40,"p99":99},"safe":{"reason":"closest approach +20.35 mm from the D_s sphere at t = 3.539 s (limit −1 mm); all 6000 commands finite; no fault","value":true},"scenario":{"description":"Kinesthetic teaching near an egg (Salt Ducaju et al., Sec. IV-B)","name":"egg","source":"scenarios/egg.toml"},"seed":1,"statuses_seen":{"constrained":985,"nominal":5015},"step_time_ns":{"max":167161,"p50":1522,"p99":1900},"steps":6000,"unguided":{"active_time_s":0.0,"min_h":1.102333763176594,"min_margin_m":0.06121813011884576,"min_margin_time_s":3.5220000000000002},"wall_s":0.037469113}"#;
+
+    /// The typed summary reads the previous `summary.json`, and the human summary prints the
+    /// lines the previous implementation printed for it.
+    #[test]
+    fn human_summary_prints_what_it_printed() {
+        let s: Summary = serde_json::from_str(EGG_SUMMARY).unwrap();
+        let text = human_summary(
+            &s,
+            Path::new("/tmp/x"),
+            Path::new("/tmp/x/report.html"),
+            0.14,
+        );
+        let expected = [
+        "scenario     egg (scenarios/egg.toml), form exact, 6000 steps (6.000 s)",
+        "min margin   +20.35 mm (‖Δρ‖ − D_s, at t = 3.539 s; unguided twin +61.22 mm)",
+        "min h        0.6231 m/s (at t = 3.524 s)",
+        "active       2.538–3.523 s (1 interval, 0.985 s in all)",
+        "K'           138.1 … 3633.7 N/m (translational diagonal; K = 250.0 N/m)",
+        "min tank     5.0000 J (δ = 0.1 J)",
+        "safe         yes: closest approach +20.35 mm from the D_s sphere at t = 3.539 s (limit −1 mm); all 6000 commands finite; no fault",
+        "passive      yes: tank ≥ δ = 0.1 J throughout (min 5.0000 J at t = 0.000 s); no step flagged tank_limit or decomposition_failed",
+        "report       /tmp/x/report.html (with log.csv, summary.json in /tmp/x)",
+        "wall time    0.14 s (simulation 0.04 s)",
+        ];
+        assert_eq!(text.lines().collect::<Vec<_>>(), expected);
+    }
 
     #[test]
     fn directory_names_are_safe() {
