@@ -10,5 +10,4 @@ pub mod run;
 pub mod scenario;
 pub mod sensors;
 pub mod sweep;
-pub mod sweep_plots;
 pub mod trajectory;

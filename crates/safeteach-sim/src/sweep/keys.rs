@@ -1,0 +1,524 @@
+//! The keys of the `[sweep]` table, each described once in [`KEYS`]: its name, its fixed ChaCha8
+//! stream, the kind of distribution it takes, what the scenario must have for it, the columns it
+//! adds to `runs.csv` and how its draw changes the scenario. Adding a key is adding one entry.
+//!
+//! Every key is optional; a key that is absent leaves the scenario's value. Scalar
+//! distributions are `{ uniform = [lo, hi] }` or `{ choice = [a, b, …] }`; vector distributions
+//! (m, rad, or a direction) are `{ uniform = [[lo x, lo y, lo z], [hi x, hi y, hi z]] }` (each
+//! component independently), `{ choice = [[x, y, z], …] }` or `{ sphere = r }` (uniform on the
+//! sphere of radius `r`). Integer keys (`delay_steps`, `impulses.count`) draw an integer uniformly
+//! from `lo..=hi`, or from the choices.
+//!
+//! | key | unit | applied to |
+//! |---|---|---|
+//! | `obstacle_offset` | m (vector) | added to each obstacle's centre (drawn per obstacle) |
+//! | `safety_distance` | m | replaces every obstacle's `D_s` |
+//! | `target_offset` | m (vector) | added to `operator.hand.target.offset` |
+//! | `force_limit` | N | `operator.hand.force_limit` |
+//! | `hand_stiffness` | N/m | `operator.hand.stiffness` |
+//! | `grasp` | s | `operator.hand.grasp` |
+//! | `hold` | s | `operator.hand.release = grasp + hold` |
+//! | `impulses.count` | – (integer) | number of half-sine impulses appended to `operator.forces` |
+//! | `impulses.size` | N | each impulse's peak force |
+//! | `impulses.direction` | vector, normalised | each impulse's direction (default `{ sphere = 1.0 }`) |
+//! | `impulses.start` | s after grasp | each impulse's start (after `t = 0` without a hand) |
+//! | `impulses.duration` | s | each impulse's duration (default 0.05 s) |
+//! | `trajectory_end_offset` | m (vector) | added to the last waypoint's offset |
+//! | `trajectory_end_rotation` | rad (vector) | added to the last waypoint's rotation vector |
+//! | `q0_perturbation` | rad | added to each joint of `robot.q0` (drawn per joint) |
+//! | `noise_std` | Nm | `sensors.noise_std` |
+//! | `bias` | Nm | `sensors.bias` |
+//! | `lowpass_hz` | Hz | `sensors.lowpass_hz` (0 = off) |
+//! | `delay_steps` | control periods (integer) | `sensors.delay_steps` |
+//! | `mass_scale_percent` | % | plant link `i`'s mass and inertia × (1 + p_i/100), drawn per link |
+//! | `payload_mass` | kg | `plant.payload.mass` (at the tool centre unless the scenario gives a `com`) |
+
+use super::spec::{Dist, ImpulseSpec, Vector};
+use crate::operator::ForceProfile;
+use crate::scenario::{HandSpec, PayloadSpec, ScenarioFile};
+use crate::sensors::MAX_DELAY;
+use nalgebra::Vector3;
+use rand_chacha::ChaCha8Rng;
+
+/// One key of the `[sweep]` table.
+#[derive(Debug)]
+pub(crate) struct Key {
+    /// Its name in the table.
+    pub name: &'static str,
+    /// Its ChaCha8 stream ([`rand_chacha::ChaCha8Rng::set_stream`]). Fixed for ever: a new number
+    /// would change every recorded draw of the key.
+    pub stream: u64,
+    /// What distribution it takes, and which values are accepted.
+    pub kind: Kind,
+    /// What the scenario must have for the key to mean anything.
+    pub needs: Needs,
+    /// Names of its columns in `runs.csv` (one per value it records).
+    pub columns: fn(&'static str, &ScenarioFile) -> Vec<String>,
+    /// Draws the key's values from its generator, changes the scenario and records the values;
+    /// `Err` is the reason, for an error naming the key.
+    pub apply: fn(&mut Draw<'_>, &mut ScenarioFile) -> Result<(), String>,
+}
+
+/// The kind of distribution a key takes.
+#[derive(Debug)]
+pub(crate) enum Kind {
+    /// A number ([`super::Scalar`]) whose every possible value passes `ok` (else: `what`).
+    Number {
+        /// Accepted values.
+        ok: fn(f64) -> bool,
+        /// What is said of a value that is not accepted.
+        what: &'static str,
+    },
+    /// An integer in `0..=max` ([`super::Scalar`] of whole numbers).
+    Integer {
+        /// Largest accepted value.
+        max: f64,
+    },
+    /// A 3-vector ([`Vector`]).
+    Vector,
+    /// The `[sweep.impulses]` sub-table ([`ImpulseSpec`]).
+    Impulses,
+}
+
+/// What the scenario must have for a key (checked before any draw).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Needs {
+    /// Nothing.
+    Nothing,
+    /// An `[operator.hand]`.
+    Hand,
+    /// Trajectory waypoints.
+    Waypoints,
+    /// Obstacles.
+    Obstacles,
+    /// Six values in `robot.q0`.
+    SixJoints,
+}
+
+impl Needs {
+    /// The needs in the order they are checked (the first unmet one names its first key).
+    pub const CHECK_ORDER: [Needs; 4] = [
+        Needs::Hand,
+        Needs::Waypoints,
+        Needs::Obstacles,
+        Needs::SixJoints,
+    ];
+
+    /// `None` when `file` has what is needed, else what it lacks.
+    pub fn unmet(self, file: &ScenarioFile) -> Option<&'static str> {
+        match self {
+            Needs::Nothing => None,
+            Needs::Hand => file
+                .operator
+                .hand
+                .is_none()
+                .then_some("the scenario has no [operator.hand]"),
+            Needs::Waypoints => file
+                .trajectory
+                .waypoints
+                .is_empty()
+                .then_some("the scenario has no trajectory waypoints"),
+            Needs::Obstacles => file
+                .obstacles
+                .is_empty()
+                .then_some("the scenario has no obstacles"),
+            Needs::SixJoints => (file.robot.q0.len() != 6).then_some("robot.q0 needs 6 values"),
+        }
+    }
+}
+
+/// The draw of one key: its distribution, its generator and the values recorded so far.
+pub(crate) struct Draw<'a> {
+    /// The key's distribution.
+    pub dist: &'a Dist,
+    /// The key's generator (seeded with the run's seed, on the key's stream).
+    pub rng: ChaCha8Rng,
+    /// The run's recorded values (`runs.csv` columns), in [`KEYS`] order.
+    pub values: &'a mut Vec<f64>,
+}
+
+impl Draw<'_> {
+    /// Draws a number and records it.
+    pub fn number(&mut self) -> Result<f64, String> {
+        let Dist::Scalar(s) = self.dist else {
+            return Err("expects a number distribution".into());
+        };
+        let x = s.sample(&mut self.rng);
+        self.values.push(x);
+        Ok(x)
+    }
+
+    /// Draws an integer and records it.
+    pub fn integer(&mut self) -> Result<usize, String> {
+        let Dist::Scalar(s) = self.dist else {
+            return Err("expects an integer distribution".into());
+        };
+        let n = s.sample_integer(&mut self.rng);
+        self.values.push(n as f64);
+        Ok(n)
+    }
+
+    /// Draws a 3-vector and records its components.
+    pub fn vector(&mut self) -> Result<Vector3<f64>, String> {
+        let Dist::Vector(v) = self.dist else {
+            return Err("expects a vector distribution".into());
+        };
+        let x = v.sample(&mut self.rng);
+        self.values.extend(x.iter());
+        Ok(x)
+    }
+}
+
+fn any(_: f64) -> bool {
+    true
+}
+fn nonneg(x: f64) -> bool {
+    x >= 0.0
+}
+fn pos(x: f64) -> bool {
+    x > 0.0
+}
+
+const ANY: Kind = Kind::Number { ok: any, what: "" };
+const NONNEG: Kind = Kind::Number {
+    ok: nonneg,
+    what: "must be ≥ 0",
+};
+const POS: Kind = Kind::Number {
+    ok: pos,
+    what: "must be > 0",
+};
+
+/// One column named after the key.
+fn one(key: &'static str, _: &ScenarioFile) -> Vec<String> {
+    vec![key.into()]
+}
+
+/// `<key>_x`, `<key>_y`, `<key>_z`.
+fn xyz(key: &'static str, _: &ScenarioFile) -> Vec<String> {
+    xyz_of(key)
+}
+
+fn xyz_of(prefix: &str) -> Vec<String> {
+    ["x", "y", "z"]
+        .iter()
+        .map(|c| format!("{prefix}_{c}"))
+        .collect()
+}
+
+/// `<key>_1` … `<key>_6`.
+fn per_joint(key: &'static str, _: &ScenarioFile) -> Vec<String> {
+    (1..=6).map(|j| format!("{key}_{j}")).collect()
+}
+
+/// The hand (present: [`Needs::Hand`] is checked before any draw).
+fn with_hand(f: &mut ScenarioFile, change: impl FnOnce(&mut HandSpec)) {
+    if let Some(h) = &mut f.operator.hand {
+        change(h);
+    }
+}
+
+/// The `[sweep]` keys in the order they are drawn and applied (a key may read what an earlier
+/// one changed: `hold` the drawn `grasp`, `impulses` the grasp and obstacle 0), which is also the
+/// order of their columns in `runs.csv`.
+pub(crate) const KEYS: [Key; 17] = [
+    Key {
+        name: "obstacle_offset",
+        stream: 1,
+        kind: Kind::Vector,
+        needs: Needs::Obstacles,
+        // Obstacle 0 is `obstacle_offset_*`, obstacle i > 0 `obstacle<i>_offset_*`.
+        columns: |_, f| {
+            (0..f.obstacles.len())
+                .flat_map(|i| match i {
+                    0 => xyz_of("obstacle_offset"),
+                    i => xyz_of(&format!("obstacle{i}_offset")),
+                })
+                .collect()
+        },
+        apply: |d, f| {
+            for o in &mut f.obstacles {
+                let off = d.vector()?;
+                match (&mut o.center, &mut o.center_from_start) {
+                    (Some(c), _) => *c = (Vector3::from(*c) + off).into(),
+                    (None, Some(c)) => *c = (Vector3::from(*c) + off).into(),
+                    (None, None) => {}
+                }
+            }
+            Ok(())
+        },
+    },
+    Key {
+        name: "safety_distance",
+        stream: 2,
+        kind: POS,
+        needs: Needs::Obstacles,
+        columns: one,
+        apply: |d, f| {
+            let x = d.number()?;
+            for o in &mut f.obstacles {
+                o.safety_distance = x;
+            }
+            Ok(())
+        },
+    },
+    Key {
+        name: "target_offset",
+        stream: 3,
+        kind: Kind::Vector,
+        needs: Needs::Hand,
+        columns: xyz,
+        apply: |d, f| {
+            let off = d.vector()?;
+            with_hand(f, |h| {
+                h.target.offset = (Vector3::from(h.target.offset) + off).into()
+            });
+            Ok(())
+        },
+    },
+    Key {
+        name: "force_limit",
+        stream: 4,
+        kind: NONNEG,
+        needs: Needs::Hand,
+        columns: one,
+        apply: |d, f| {
+            let x = d.number()?;
+            with_hand(f, |h| h.force_limit = x);
+            Ok(())
+        },
+    },
+    Key {
+        name: "hand_stiffness",
+        stream: 5,
+        kind: NONNEG,
+        needs: Needs::Hand,
+        columns: one,
+        apply: |d, f| {
+            let x = d.number()?;
+            with_hand(f, |h| h.stiffness = x);
+            Ok(())
+        },
+    },
+    Key {
+        name: "grasp",
+        stream: 6,
+        kind: ANY,
+        needs: Needs::Hand,
+        columns: one,
+        // The hold (release − grasp) is kept.
+        apply: |d, f| {
+            let x = d.number()?;
+            with_hand(f, |h| {
+                let hold = h.release - h.grasp;
+                h.grasp = x;
+                h.release = x + hold;
+            });
+            Ok(())
+        },
+    },
+    Key {
+        name: "hold",
+        stream: 7,
+        kind: POS,
+        needs: Needs::Hand,
+        columns: one,
+        apply: |d, f| {
+            let x = d.number()?;
+            with_hand(f, |h| h.release = h.grasp + x);
+            Ok(())
+        },
+    },
+    Key {
+        name: "impulses",
+        stream: 8,
+        kind: Kind::Impulses,
+        needs: Needs::Nothing,
+        columns: |_, _| {
+            [
+                "impulses_count",
+                "impulses_max_peak",
+                "impulses_max_toward_obstacle",
+            ]
+            .map(String::from)
+            .into()
+        },
+        apply: apply_impulses,
+    },
+    Key {
+        name: "trajectory_end_offset",
+        stream: 9,
+        kind: Kind::Vector,
+        needs: Needs::Waypoints,
+        columns: xyz,
+        apply: |d, f| {
+            let off = d.vector()?;
+            if let Some(w) = f.trajectory.waypoints.last_mut() {
+                w.offset = (Vector3::from(w.offset) + off).into();
+            }
+            Ok(())
+        },
+    },
+    Key {
+        name: "trajectory_end_rotation",
+        stream: 10,
+        kind: Kind::Vector,
+        needs: Needs::Waypoints,
+        columns: xyz,
+        apply: |d, f| {
+            let off = d.vector()?;
+            if let Some(w) = f.trajectory.waypoints.last_mut() {
+                w.rotation = (Vector3::from(w.rotation) + off).into();
+            }
+            Ok(())
+        },
+    },
+    Key {
+        name: "q0_perturbation",
+        stream: 11,
+        kind: ANY,
+        needs: Needs::SixJoints,
+        columns: per_joint,
+        apply: |d, f| {
+            for q in &mut f.robot.q0 {
+                *q += d.number()?;
+            }
+            Ok(())
+        },
+    },
+    Key {
+        name: "noise_std",
+        stream: 12,
+        kind: NONNEG,
+        needs: Needs::Nothing,
+        columns: one,
+        apply: |d, f| {
+            f.sensors.noise_std = d.number()?;
+            Ok(())
+        },
+    },
+    Key {
+        name: "bias",
+        stream: 13,
+        kind: ANY,
+        needs: Needs::Nothing,
+        columns: one,
+        apply: |d, f| {
+            f.sensors.bias = d.number()?;
+            Ok(())
+        },
+    },
+    Key {
+        name: "lowpass_hz",
+        stream: 14,
+        kind: NONNEG,
+        needs: Needs::Nothing,
+        columns: one,
+        apply: |d, f| {
+            f.sensors.lowpass_hz = d.number()?;
+            Ok(())
+        },
+    },
+    Key {
+        name: "delay_steps",
+        stream: 15,
+        kind: Kind::Integer {
+            max: MAX_DELAY as f64,
+        },
+        needs: Needs::Nothing,
+        columns: one,
+        apply: |d, f| {
+            f.sensors.delay_steps = d.integer()?;
+            Ok(())
+        },
+    },
+    Key {
+        name: "mass_scale_percent",
+        stream: 16,
+        kind: Kind::Number {
+            ok: |x| x > -100.0,
+            what: "must be > −100 %",
+        },
+        needs: Needs::Nothing,
+        columns: per_joint,
+        // Link i's scale × (1 + p_i/100), from the scenario's one (all links) or six scales.
+        apply: |d, f| {
+            let base: Vec<f64> = match f.plant.mass_scale.len() {
+                6 => f.plant.mass_scale.clone(),
+                1 => vec![f.plant.mass_scale[0]; 6],
+                n => return Err(format!("plant.mass_scale needs 1 or 6 values, got {n}")),
+            };
+            let mut scale = Vec::with_capacity(6);
+            for b in base {
+                scale.push(b * (1.0 + d.number()? / 100.0));
+            }
+            f.plant.mass_scale = scale;
+            Ok(())
+        },
+    },
+    Key {
+        name: "payload_mass",
+        stream: 17,
+        kind: NONNEG,
+        needs: Needs::Nothing,
+        columns: one,
+        apply: |d, f| {
+            let mass = d.number()?;
+            let com = f.plant.payload.as_ref().map_or([0.0; 3], |p| p.com);
+            f.plant.payload = Some(PayloadSpec { mass, com });
+            Ok(())
+        },
+    },
+];
+
+/// The key named `name`.
+pub(crate) fn key(name: &str) -> Option<&'static Key> {
+    KEYS.iter().find(|k| k.name == name)
+}
+
+/// The names of all keys, comma-separated (for errors).
+pub(crate) fn key_list() -> String {
+    KEYS.iter().map(|k| k.name).collect::<Vec<_>>().join(", ")
+}
+
+/// `impulses`: `count` half-sine impulses appended to the operator's forces, each with a drawn
+/// size, direction, start (after the grasp, or `t = 0` without a hand) and duration, drawn in that
+/// order from the one generator of the key. Records the count, the largest peak and the largest
+/// component of a peak force along the direction from the tool's start to obstacle 0 (N; NaN
+/// unless obstacle 0 is given by `center_from_start`).
+fn apply_impulses(d: &mut Draw<'_>, f: &mut ScenarioFile) -> Result<(), String> {
+    let Dist::Impulses(imp) = d.dist else {
+        return Err("expects an impulses table".into());
+    };
+    let imp: &ImpulseSpec = imp;
+    let r = &mut d.rng;
+    let count = imp.count.sample_integer(r);
+    let t0 = f.operator.hand.as_ref().map_or(0.0, |h| h.grasp);
+    let toward = f
+        .obstacles
+        .first()
+        .and_then(|o| o.center_from_start)
+        .map(Vector3::from)
+        .and_then(|c| c.try_normalize(1e-12));
+    let (mut max_peak, mut max_toward) = (0.0f64, if toward.is_some() { 0.0 } else { f64::NAN });
+    let default_dir = Vector::Sphere(1.0);
+    for _ in 0..count {
+        let size = imp.size.sample(r);
+        let dir = imp.direction.as_ref().unwrap_or(&default_dir).sample(r);
+        let dir = dir.try_normalize(1e-12).unwrap_or_else(Vector3::x);
+        let start = t0 + imp.start.sample(r);
+        let duration = imp.duration.as_ref().map_or(0.05, |s| s.sample(r));
+        let force = dir * size;
+        max_peak = max_peak.max(size);
+        if let Some(u) = toward {
+            max_toward = max_toward.max(force.dot(&u));
+        }
+        f.operator.forces.push(ForceProfile::Impulse {
+            start,
+            duration,
+            force: force.into(),
+        });
+    }
+    d.values.extend([count as f64, max_peak, max_toward]);
+    Ok(())
+}

@@ -1,0 +1,255 @@
+//! Monte-Carlo sweeps (`safeteach sweep`): many runs of one scenario with parameters drawn from the
+//! distributions of its `[sweep]` table, in every requested dynamics form, in parallel.
+//!
+//! **Draws.** Run `i` of a sweep with base seed `S` has the seed `seed_i = `[`run_seed`]`(S, i)`.
+//! Its parameters are drawn from ChaCha8 generators seeded with `seed_i`, one stream per
+//! `[sweep]` key (the key's fixed stream number, [`rand_chacha::ChaCha8Rng::set_stream`]), so
+//! adding or removing a key does not change the values drawn for the others: the robustness sweep
+//! (`scenarios/egg_robustness.toml`) draws the same geometry, operator and impulses as the base
+//! sweep for the same seed, and only adds sensing errors and plant mismatch. The draw is applied
+//! to a clone of the [`ScenarioFile`] ([`draw`]), so a drawn run is an ordinary scenario: its
+//! `seed` is `seed_i` (the sensor-noise stream), its `[sweep]` table is removed, and
+//! `toml::to_string` writes it back for `safeteach simulate drawn.toml` to replay exactly.
+//!
+//! **The `[sweep]` table.** Its keys, their units and what they change are listed in
+//! [`keys`]; each is one entry of its table.
+//!
+//! **Violation.** A run violates safety when a step's true distance (forward kinematics of the
+//! plant's state, not the controller's record) is below `D_s − 1 mm`
+//! ([`VIOLATION_TOLERANCE_M`]), a command is non-finite, or the plant's integration fails.
+//!
+//! | file | holds |
+//! |---|---|
+//! | [`spec`] | the distributions and the typed `[sweep]` table, parsed and checked |
+//! | [`keys`] | the table of keys: name, stream, kind, what it needs, columns, how it is applied |
+//! | [`draw`](mod@draw) | seeds, and a draw as an ordinary scenario |
+//! | [`measure`](mod@measure) | the ground truth of one run |
+//! | [`stats`] | rates, bounds, quantiles, correlations per form |
+//! | [`output`] | `runs.csv`, `sweep.json`, replay scenarios |
+//! | [`plots`] | the margin histogram and scatter plots |
+
+pub mod draw;
+pub mod keys;
+pub mod measure;
+pub mod names;
+pub mod output;
+pub mod plots;
+pub mod spec;
+pub mod stats;
+
+pub use draw::{draw, draw_named, drawn_file, run_seed};
+pub use measure::{measure, RunRowCore, VIOLATION_TOLERANCE_M};
+pub use names::{form_name, parse_form, status_names};
+pub use output::{replay_name, write_outputs};
+pub use spec::{spec_of, Dist, ImpulseSpec, Scalar, SweepSpec, Vector};
+pub use stats::{clopper_pearson_upper, quantile, spearman, FormStats, CONFIDENCE, WORST_RUNS};
+
+use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
+use rayon::prelude::*;
+use safeteach::DynamicsForm;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// Options of a sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepOptions {
+    /// Number of draws (each run in every form).
+    pub runs: usize,
+    /// Base seed (`run_seed(seed, i)` for draw `i`).
+    pub seed: u64,
+    /// Dynamics forms.
+    pub forms: Vec<DynamicsForm>,
+    /// Override of the scenario's duration (s).
+    pub duration: Option<f64>,
+}
+
+/// What one run (one draw in one form) gave.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunRow {
+    /// Draw index `i`.
+    pub index: usize,
+    /// `run_seed(base, i)`: `safeteach simulate SCENARIO --seed <seed>` replays the draw.
+    pub seed: u64,
+    /// Dynamics form.
+    pub form: DynamicsForm,
+    /// Drawn parameters, aligned with [`SweepResult::parameter_names`].
+    pub params: Vec<f64>,
+    /// What was measured (its fields read through `RunRow` by `Deref`).
+    pub measured: RunRowCore,
+}
+
+impl std::ops::Deref for RunRow {
+    type Target = RunRowCore;
+    fn deref(&self) -> &RunRowCore {
+        &self.measured
+    }
+}
+
+impl std::ops::DerefMut for RunRow {
+    fn deref_mut(&mut self) -> &mut RunRowCore {
+        &mut self.measured
+    }
+}
+
+/// A draw that could not be run (its scenario is invalid, e.g. a start inside an obstacle).
+#[derive(Clone, Debug, PartialEq)]
+pub struct InvalidDraw {
+    /// Draw index.
+    pub index: usize,
+    /// Its seed.
+    pub seed: u64,
+    /// Why.
+    pub reason: String,
+}
+
+/// A whole sweep.
+#[derive(Clone, Debug)]
+pub struct SweepResult {
+    /// Scenario name.
+    pub scenario: String,
+    /// Where it came from.
+    pub source: String,
+    /// The options.
+    pub options: SweepOptions,
+    /// The `[sweep]` table, typed.
+    pub spec: SweepSpec,
+    /// Names of the drawn parameters.
+    pub parameter_names: Vec<String>,
+    /// One row per (draw, form), ordered by draw then form.
+    pub rows: Vec<RunRow>,
+    /// Draws that could not be run.
+    pub invalid: Vec<InvalidDraw>,
+    /// Wall time of the whole sweep (s).
+    pub wall_s: f64,
+    /// Threads used.
+    pub threads: usize,
+}
+
+/// What can go wrong in a sweep.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// The scenario or its `[sweep]` table is wrong.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// Nothing to do.
+    #[error("{0}")]
+    Options(String),
+    /// The controller could not be built for a drawn scenario.
+    #[error(
+        "draw {index} (seed {seed}), form {form}: the controller could not be built: {reason}"
+    )]
+    Controller {
+        /// Draw index.
+        index: usize,
+        /// Seed.
+        seed: u64,
+        /// Form.
+        form: &'static str,
+        /// The controller's error.
+        reason: String,
+    },
+    /// An output could not be written.
+    #[error("cannot write {}: {reason}", path.display())]
+    Write {
+        /// The path.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Draw `index` of a sweep as a scenario file, with the sweep's duration and the given form: the
+
+enum Outcome {
+    Row(RunRow),
+    Invalid(InvalidDraw),
+}
+
+/// Runs a sweep of `file` (resolved against `base` for relative URDF paths; `source` names it in
+/// errors): `opt.runs` draws, each in every form of `opt.forms`, in parallel on rayon's pool.
+/// `progress` is called after each finished run (from any thread).
+pub fn sweep(
+    file: &ScenarioFile,
+    source: &str,
+    base: Option<&Path>,
+    opt: &SweepOptions,
+    progress: &(dyn Fn() + Sync),
+) -> Result<SweepResult, SweepError> {
+    if opt.forms.is_empty() {
+        return Err(SweepError::Options("no dynamics form to sweep".into()));
+    }
+    if let Some(d) = opt.duration {
+        if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
+            return Err(SweepError::Options(format!(
+                "--duration must be in (0, 3600] s, got {d}"
+            )));
+        }
+    }
+    let spec = spec_of(file, source)?;
+    spec.check_applicable(file, source)?;
+    let names = spec.parameter_names(file);
+    let start = Instant::now();
+    let jobs: Vec<(usize, DynamicsForm)> = (0..opt.runs)
+        .flat_map(|i| opt.forms.iter().map(move |f| (i, *f)))
+        .collect();
+    let done = AtomicUsize::new(0);
+    let outcomes: Vec<Result<Outcome, SweepError>> = jobs
+        .par_iter()
+        .map(|&(i, form)| {
+            let seed = run_seed(opt.seed, i as u64);
+            let t0 = Instant::now();
+            let (f, params) = drawn_file(file, &spec, source, seed, opt.duration, Some(form))?;
+            let label = format!("{source} (draw {i}, seed {seed})");
+            let out = match Scenario::resolve(f, &label, base) {
+                Err(e) => Ok(Outcome::Invalid(InvalidDraw {
+                    index: i,
+                    seed,
+                    reason: e.to_string(),
+                })),
+                Ok(sc) => {
+                    let mut measured = measure(&sc, form).map_err(|e| SweepError::Controller {
+                        index: i,
+                        seed,
+                        form: form_name(form),
+                        reason: e.to_string(),
+                    })?;
+                    measured.wall_s = t0.elapsed().as_secs_f64();
+                    Ok(Outcome::Row(RunRow {
+                        index: i,
+                        seed,
+                        form,
+                        params,
+                        measured,
+                    }))
+                }
+            };
+            done.fetch_add(1, Ordering::Relaxed);
+            progress();
+            out
+        })
+        .collect();
+    let mut rows = Vec::with_capacity(outcomes.len());
+    let mut invalid: Vec<InvalidDraw> = Vec::new();
+    for o in outcomes {
+        match o? {
+            Outcome::Row(r) => rows.push(r),
+            Outcome::Invalid(d) => {
+                if invalid.last().is_none_or(|l| l.index != d.index) {
+                    invalid.push(d);
+                }
+            }
+        }
+    }
+    Ok(SweepResult {
+        scenario: file.name.clone(),
+        source: source.into(),
+        options: opt.clone(),
+        spec,
+        parameter_names: names,
+        rows,
+        invalid,
+        wall_s: start.elapsed().as_secs_f64(),
+        threads: rayon::current_num_threads(),
+    })
+}
