@@ -5,6 +5,7 @@ pub mod figures;
 pub mod operator;
 pub mod output;
 pub mod plant;
+mod plot;
 pub mod report;
 pub mod run;
 pub mod scenario;

@@ -170,3 +170,79 @@ fn bad_sweep_keys_are_named() {
     with_sweep("force_limit = { choice = [10.0, 20.0] }\ndelay_steps = { uniform = [0.0, 3.0] }")
         .unwrap();
 }
+
+#[test]
+fn unknown_keys_are_errors_that_name_the_key_and_list_the_accepted_ones() {
+    // A misspelt key (and a misspelt impulses key) is not accepted: it would otherwise be
+    // ignored and its distribution never drawn.
+    for (text, field) in [
+        ("payload_mas = { uniform = [0.0, 1.0] }", "sweep.payload_mas"),
+        ("Force_limit = { uniform = [1.0, 2.0] }", "sweep.Force_limit"),
+        ("impulses = { count = { choice = [1] }, size = { uniform = [1.0, 2.0] }, start = { uniform = [0.0, 1.0] }, durration = { uniform = [0.1, 0.2] } }", "sweep.impulses.durration"),
+    ] {
+        let e = with_sweep(text).expect_err(text);
+        let msg = e.to_string();
+        assert_eq!(field_of(e), field, "{text}: {msg}");
+        assert!(msg.contains("bad.toml") && msg.contains("unknown key"), "{msg}");
+    }
+    let msg = with_sweep("forse_limit = { uniform = [1.0, 2.0] }")
+        .unwrap_err()
+        .to_string();
+    // Every key of the module documentation's table is listed as accepted.
+    for key in [
+        "obstacle_offset",
+        "safety_distance",
+        "target_offset",
+        "force_limit",
+        "hand_stiffness",
+        "grasp",
+        "hold",
+        "impulses",
+        "trajectory_end_offset",
+        "trajectory_end_rotation",
+        "q0_perturbation",
+        "noise_std",
+        "bias",
+        "lowpass_hz",
+        "delay_steps",
+        "mass_scale_percent",
+        "payload_mass",
+    ] {
+        assert!(msg.contains(key), "{key} missing from: {msg}");
+    }
+    let msg = with_sweep("impulses = { count = { choice = [1] }, size = { uniform = [1.0, 2.0] }, start = { uniform = [0.0, 1.0] }, cont = 3 }").unwrap_err().to_string();
+    for key in ["count", "size", "direction", "start", "duration"] {
+        assert!(msg.contains(key), "{key} missing from: {msg}");
+    }
+}
+
+#[test]
+fn a_key_draws_from_its_own_fixed_stream_of_the_run_seed() {
+    use rand::{Rng, SeedableRng};
+    // The recorded draws (runs.csv, replay files) depend on these stream numbers: force_limit is
+    // stream 4, payload_mass stream 17, whatever the other keys of the table.
+    let seed = run_seed(20_240_601, 5);
+    for (table, stream) in [
+        ("force_limit = { uniform = [20.0, 50.0] }", 4u64),
+        (
+            "force_limit = { uniform = [20.0, 50.0] }\nbias = { uniform = [-1.0, 1.0] }",
+            4,
+        ),
+    ] {
+        let spec = with_sweep(table).unwrap();
+        let base = EGG_TOML.split("\n[sweep]").next().unwrap();
+        let file: ScenarioFile = toml::from_str(base).unwrap();
+        let (drawn, values) = spec.apply(&file, "t.toml", seed).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(stream);
+        let expected: f64 = rng.random_range(20.0..=50.0);
+        assert_eq!(drawn.operator.hand.unwrap().force_limit, expected);
+        assert_eq!(values[0], expected);
+    }
+    let spec = with_sweep("payload_mass = { uniform = [0.0, 2.0] }").unwrap();
+    let (drawn, _) = spec.apply(&egg_file(), "t.toml", seed).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(17);
+    let expected: f64 = rng.random_range(0.0..=2.0);
+    assert_eq!(drawn.plant.payload.unwrap().mass, expected);
+}

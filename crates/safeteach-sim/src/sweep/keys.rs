@@ -522,3 +522,61 @@ fn apply_impulses(d: &mut Draw<'_>, f: &mut ScenarioFile) -> Result<(), String> 
     d.values.extend([count as f64, max_peak, max_toward]);
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::spec::Scalar;
+
+    #[test]
+    fn streams_are_distinct_and_never_the_unseeded_stream_0() {
+        let mut s: Vec<u64> = KEYS.iter().map(|k| k.stream).collect();
+        assert!(s.iter().all(|&x| x != 0));
+        s.sort_unstable();
+        s.dedup();
+        assert_eq!(s.len(), KEYS.len());
+        let mut names: Vec<&str> = KEYS.iter().map(|k| k.name).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), KEYS.len());
+    }
+
+    /// A distribution of `kind` whose values every check accepts.
+    fn dist_of(kind: &Kind) -> Dist {
+        let one = Scalar::Uniform([1.0, 2.0]);
+        match kind {
+            Kind::Number { .. } | Kind::Integer { .. } => Dist::Scalar(one),
+            Kind::Vector => Dist::Vector(Vector::Sphere(0.01)),
+            Kind::Impulses => Dist::Impulses(ImpulseSpec {
+                count: Scalar::Choice(vec![2.0]),
+                size: one.clone(),
+                direction: None,
+                start: one.clone(),
+                duration: None,
+            }),
+        }
+    }
+
+    #[test]
+    fn every_key_records_one_value_per_column_with_a_distribution_of_its_kind() {
+        let file = crate::scenario::Scenario::egg().expect("egg").file;
+        for key in &KEYS {
+            let mut f = file.clone();
+            let dist = dist_of(&key.kind);
+            let mut values = Vec::new();
+            let mut d = Draw {
+                dist: &dist,
+                rng: rand::SeedableRng::seed_from_u64(1),
+                values: &mut values,
+            };
+            (key.apply)(&mut d, &mut f).unwrap_or_else(|e| panic!("{}: {e}", key.name));
+            assert_eq!(
+                values.len(),
+                (key.columns)(key.name, &file).len(),
+                "{}",
+                key.name
+            );
+            assert_ne!(f, file, "{} changed nothing", key.name);
+        }
+    }
+}

@@ -1,13 +1,17 @@
-//! Plots of a sweep ([`crate::sweep`]), as PNG and SVG, with the same renderer set-up as
-//! [`crate::figures`] (pure-Rust `plotters`, the bundled DejaVu Sans registered as `sans-serif`).
+//! Plots of a sweep ([`crate::sweep`]), as PNG and SVG, drawn with the toolkit of the figures
+//! (`crate::plot`: pure-Rust `plotters`, the bundled DejaVu Sans).
 //!
 //! | file | shows |
 //! |---|---|
 //! | `margin_histogram.{png,svg}` | histogram of the runs' min margin `min_t ‖Δρ‖ − D_s` (mm), one outline per form, overlaid, with the violation threshold −1 mm |
 //! | `margin_vs_parameters.{png,svg}` | min margin against the three drawn parameters with the largest absolute Spearman rank correlation with it (over the runs of the first form), one colour per form |
 
-use crate::figures::{ensure_font, FigureError, FONT};
-use crate::sweep::{form_name, SweepResult, VIOLATION_TOLERANCE_M};
+use super::{form_name, SweepResult, VIOLATION_TOLERANCE_M};
+use crate::plot::axes::{grid, trimmed};
+use crate::plot::colors::{C_FORMS, C_THRESHOLD};
+use crate::plot::font::{ensure_font, text_style as style};
+use crate::plot::render::{create_dir, render, Plot};
+use crate::plot::{DrawResult, FigureError};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -19,57 +23,43 @@ pub const SCATTER_SIZE: (u32, u32) = (1500, 600);
 /// Bins of the histogram.
 pub const BINS: usize = 60;
 
-const C_FORMS: [RGBColor; 4] = [
-    RGBColor(31, 119, 180),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-];
-const C_THRESHOLD: RGBColor = RGBColor(200, 30, 30);
-
-fn style(px: u32) -> TextStyle<'static> {
-    (FONT, px).into_font().color(&BLACK)
-}
-
-fn draw_error(path: &Path, e: impl std::fmt::Display) -> FigureError {
-    FigureError::Draw {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    }
-}
-
-type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
-
 /// Writes the plots into `dir` (created if missing); returns the paths written.
 pub fn write_plots(res: &SweepResult, dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
     ensure_font()?;
-    std::fs::create_dir_all(dir).map_err(|source| FigureError::CreateDir {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+    create_dir(dir)?;
     let data = PlotData::new(res);
     let mut out = Vec::new();
-    out.extend(render_both(
+    out.extend(render(
         dir,
         "margin_histogram",
         HISTOGRAM_SIZE,
-        &data,
-        Plot::Histogram,
+        &Histogram(&data),
     )?);
-    out.extend(render_both(
+    out.extend(render(
         dir,
         "margin_vs_parameters",
         SCATTER_SIZE,
-        &data,
-        Plot::Scatter,
+        &Scatter(&data),
     )?);
     Ok(out)
 }
 
-#[derive(Clone, Copy)]
-enum Plot {
-    Histogram,
-    Scatter,
+/// The histogram of the min margins.
+struct Histogram<'a>(&'a PlotData);
+
+/// The min margin against the most correlated parameters.
+struct Scatter<'a>(&'a PlotData);
+
+impl Plot for Histogram<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        histogram(root, self.0)
+    }
+}
+
+impl Plot for Scatter<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        scatter(root, self.0)
+    }
 }
 
 /// One scatter panel: parameter name, Spearman ρ, and per form the (value, margin mm) pairs.
@@ -153,63 +143,9 @@ impl PlotData {
     }
 }
 
-fn render_both(
-    dir: &Path,
-    stem: &str,
-    size: (u32, u32),
-    data: &PlotData,
-    plot: Plot,
-) -> Result<[PathBuf; 2], FigureError> {
-    let png = dir.join(format!("{stem}.png"));
-    let svg = dir.join(format!("{stem}.svg"));
-    let tmp = dir.join(format!(".{stem}.tmp.png"));
-    let result = (|| {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| draw_error(&png, e))?;
-        draw(&root, data, plot).map_err(|e| draw_error(&png, e))?;
-        root.present().map_err(|e| draw_error(&png, e))
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
-    }
-    std::fs::rename(&tmp, &png).map_err(|source| FigureError::Write {
-        path: png.clone(),
-        source,
-    })?;
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| draw_error(&svg, e))?;
-        draw(&root, data, plot).map_err(|e| draw_error(&svg, e))?;
-        root.present().map_err(|e| draw_error(&svg, e))?;
-    }
-    std::fs::write(&svg, text).map_err(|source| FigureError::Write {
-        path: svg.clone(),
-        source,
-    })?;
-    Ok([png, svg])
-}
-
-fn draw<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    d: &PlotData,
-    plot: Plot,
-) -> DrawResult<DB> {
-    match plot {
-        Plot::Histogram => histogram(root, d),
-        Plot::Scatter => scatter(root, d),
-    }
-}
-
+/// Tick labels with at most 4 decimals.
 fn tick(v: &f64) -> String {
-    let s = format!("{v:.4}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" {
-        "0".into()
-    } else {
-        s.into()
-    }
+    trimmed(*v, 4)
 }
 
 fn histogram<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &PlotData) -> DrawResult<DB> {
@@ -240,17 +176,17 @@ fn histogram<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &PlotData) ->
         .x_label_area_size(60)
         .y_label_area_size(80)
         .build_cartesian_2d(lo..hi, 0.0..ymax)?;
-    chart
-        .configure_mesh()
-        .x_desc("min margin (mm); violation below −1 mm")
-        .y_desc("runs per bin")
-        .axis_desc_style(style(19))
-        .label_style(style(16))
-        .x_label_formatter(&tick)
-        .y_label_formatter(&|v: &f64| format!("{v:.0}"))
-        .light_line_style(BLACK.mix(0.04))
-        .bold_line_style(BLACK.mix(0.12))
-        .draw()?;
+    grid(
+        chart
+            .configure_mesh()
+            .x_desc("min margin (mm); violation below −1 mm")
+            .y_desc("runs per bin")
+            .axis_desc_style(style(19))
+            .label_style(style(16))
+            .x_label_formatter(&tick)
+            .y_label_formatter(&|v: &f64| format!("{v:.0}")),
+    )
+    .draw()?;
     let thr = -VIOLATION_TOLERANCE_M * 1e3;
     chart.draw_series(std::iter::once(Rectangle::new(
         [(lo, 0.0), (thr, ymax)],
@@ -327,18 +263,18 @@ fn scatter<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &PlotData) -> D
             .x_label_area_size(50)
             .y_label_area_size(70)
             .build_cartesian_2d(xlo..xhi, ylo..yhi)?;
-        chart
-            .configure_mesh()
-            .x_desc(name.as_str())
-            .y_desc("min margin (mm)")
-            .axis_desc_style(style(17))
-            .label_style(style(14))
-            .x_labels(6)
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
-            .light_line_style(BLACK.mix(0.04))
-            .bold_line_style(BLACK.mix(0.12))
-            .draw()?;
+        grid(
+            chart
+                .configure_mesh()
+                .x_desc(name.as_str())
+                .y_desc("min margin (mm)")
+                .axis_desc_style(style(17))
+                .label_style(style(14))
+                .x_labels(6)
+                .x_label_formatter(&tick)
+                .y_label_formatter(&tick),
+        )
+        .draw()?;
         let thr = -VIOLATION_TOLERANCE_M * 1e3;
         chart.draw_series(std::iter::once(PathElement::new(
             vec![(xlo, thr), (xhi, thr)],

@@ -1,0 +1,114 @@
+//! What all figures draw from: the time range, the active intervals clipped to it, the closest
+//! approaches and the steps drawn for the paths, computed once from the [`FigureData`].
+
+use super::{FigureData, MAX_LINE_POINTS, MAX_PATH_POINTS};
+use crate::plot::axes::padded_if_flat;
+use crate::plot::decimate::{minmax_decimate, path_indices};
+
+/// Closest approach of a path to one obstacle's D_s sphere.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Closest {
+    /// Step index.
+    pub(super) index: usize,
+    /// ‖ρ − ρ_o‖ − D_s at that step (m); negative inside the sphere.
+    pub(super) gap: f64,
+}
+
+/// The figure data with what every figure needs of it.
+pub(super) struct Prepared<'a> {
+    /// The data.
+    pub(super) d: &'a FigureData,
+    /// Time range drawn (s), never empty.
+    pub(super) t_range: (f64, f64),
+    /// Active intervals clipped to `t_range`.
+    pub(super) intervals: Vec<(f64, f64)>,
+    /// Closest approach of ρ, per obstacle.
+    pub(super) closest: Vec<Closest>,
+    /// Closest approach of ρ_un, per obstacle.
+    pub(super) closest_un: Vec<Closest>,
+    /// Indices of the steps drawn for the 3D paths.
+    pub(super) path_idx: Vec<usize>,
+}
+
+/// ‖p − ρ_o‖ − D_s of a point and an obstacle (m).
+pub(super) fn gap(p: &[f64; 3], (c, ds): &([f64; 3], f64)) -> f64 {
+    let d2: f64 = (0..3).map(|k| (p[k] - c[k]).powi(2)).sum();
+    d2.sqrt() - ds
+}
+
+fn closest_approach(path: &[[f64; 3]], obstacle: &([f64; 3], f64)) -> Closest {
+    let mut best = Closest {
+        index: 0,
+        gap: f64::INFINITY,
+    };
+    for (i, p) in path.iter().enumerate() {
+        let g = gap(p, obstacle);
+        if g < best.gap {
+            best = Closest { index: i, gap: g };
+        }
+    }
+    best
+}
+
+impl<'a> Prepared<'a> {
+    pub(super) fn new(d: &'a FigureData) -> Self {
+        let n = d.t.len();
+        let (t0, t1) = padded_if_flat(d.t[0], d.t[n - 1]);
+        let intervals = d
+            .active_intervals
+            .iter()
+            .map(|&[a, b]| (a.max(t0), b.min(t1)))
+            .filter(|(a, b)| a <= b)
+            .collect();
+        let closest: Vec<_> = d
+            .obstacles
+            .iter()
+            .map(|o| closest_approach(&d.rho, o))
+            .collect();
+        let closest_un: Vec<_> = d
+            .obstacles
+            .iter()
+            .map(|o| closest_approach(&d.rho_un, o))
+            .collect();
+        let must: Vec<usize> = closest.iter().chain(&closest_un).map(|c| c.index).collect();
+        let extent = bounding_span(d);
+        let path_idx = path_indices(&d.rho, &d.rho_un, extent / 1000.0, MAX_PATH_POINTS, &must);
+        Prepared {
+            d,
+            t_range: (t0, t1),
+            intervals,
+            closest,
+            closest_un,
+            path_idx,
+        }
+    }
+
+    /// The step where ρ is closest to any sphere, and its obstacle.
+    pub(super) fn overall_closest(&self) -> (usize, Closest) {
+        let mut best = (0, self.closest[0]);
+        for (i, c) in self.closest.iter().enumerate() {
+            if c.gap < best.1.gap {
+                best = (i, *c);
+            }
+        }
+        best
+    }
+
+    pub(super) fn series(&self, y: impl Fn(usize) -> f64) -> Vec<(f64, f64)> {
+        minmax_decimate(&self.d.t, y, MAX_LINE_POINTS)
+    }
+}
+
+/// Largest side of the bounding box of both paths and all spheres (m), at least 1 mm.
+fn bounding_span(d: &FigureData) -> f64 {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    let points = d.rho.iter().chain(&d.rho_un).map(|q| (*q, 0.0));
+    for (c, r) in points.chain(d.obstacles.iter().copied()) {
+        for k in 0..3 {
+            lo[k] = lo[k].min(c[k] - r);
+            hi[k] = hi[k].max(c[k] + r);
+        }
+    }
+    (0..3).map(|k| hi[k] - lo[k]).fold(1e-3, f64::max)
+}
