@@ -52,7 +52,9 @@ impl SweepSpec {
                 rng,
                 values: &mut values,
             };
-            (key.apply)(&mut d, &mut f).map_err(|reason| invalid(source, key.name, reason))?;
+            key.apply
+                .run(&mut d, &mut f)
+                .map_err(|reason| invalid(source, key.name, reason))?;
         }
         f.seed = seed;
         f.sweep = None;

@@ -54,9 +54,50 @@ pub(crate) struct Key {
     pub needs: Needs,
     /// Names of its columns in `runs.csv` (one per value it records).
     pub columns: fn(&'static str, &ScenarioFile) -> Vec<String>,
-    /// Draws the key's values from its generator, changes the scenario and records the values;
-    /// `Err` is the reason, for an error naming the key.
-    pub apply: fn(&mut Draw<'_>, &mut ScenarioFile) -> Result<(), String>,
+    /// How its draw changes the scenario.
+    pub apply: Apply,
+}
+
+/// How the draw of a key changes the scenario.
+#[derive(Debug)]
+pub(crate) enum Apply {
+    /// One number is drawn, recorded, and set by the function.
+    Number(fn(&mut ScenarioFile, f64)),
+    /// The function draws what it needs from [`Draw`] (which records it) and changes the
+    /// scenario; `Err` is the reason, for an error naming the key.
+    Draws(fn(&mut Draw<'_>, &mut ScenarioFile) -> Result<(), String>),
+}
+
+impl Apply {
+    /// Draws and applies.
+    pub fn run(&self, d: &mut Draw<'_>, f: &mut ScenarioFile) -> Result<(), String> {
+        match self {
+            Apply::Number(set) => {
+                let x = d.number()?;
+                set(f, x);
+                Ok(())
+            }
+            Apply::Draws(apply) => apply(d, f),
+        }
+    }
+}
+
+/// A key that draws one number (one `runs.csv` column named after the key) and sets it.
+const fn number(
+    name: &'static str,
+    stream: u64,
+    kind: Kind,
+    needs: Needs,
+    set: fn(&mut ScenarioFile, f64),
+) -> Key {
+    Key {
+        name,
+        stream,
+        kind,
+        needs,
+        columns: one,
+        apply: Apply::Number(set),
+    }
 }
 
 /// The kind of distribution a key takes.
@@ -236,7 +277,7 @@ pub(crate) const KEYS: [Key; 17] = [
                 })
                 .collect()
         },
-        apply: |d, f| {
+        apply: Apply::Draws(|d, f| {
             for o in &mut f.obstacles {
                 let off = d.vector()?;
                 match (&mut o.center, &mut o.center_from_start) {
@@ -246,89 +287,44 @@ pub(crate) const KEYS: [Key; 17] = [
                 }
             }
             Ok(())
-        },
+        }),
     },
-    Key {
-        name: "safety_distance",
-        stream: 2,
-        kind: POS,
-        needs: Needs::Obstacles,
-        columns: one,
-        apply: |d, f| {
-            let x = d.number()?;
-            for o in &mut f.obstacles {
-                o.safety_distance = x;
-            }
-            Ok(())
-        },
-    },
+    number("safety_distance", 2, POS, Needs::Obstacles, |f, x| {
+        for o in &mut f.obstacles {
+            o.safety_distance = x;
+        }
+    }),
     Key {
         name: "target_offset",
         stream: 3,
         kind: Kind::Vector,
         needs: Needs::Hand,
         columns: xyz,
-        apply: |d, f| {
+        apply: Apply::Draws(|d, f| {
             let off = d.vector()?;
             with_hand(f, |h| {
                 h.target.offset = (Vector3::from(h.target.offset) + off).into()
             });
             Ok(())
-        },
+        }),
     },
-    Key {
-        name: "force_limit",
-        stream: 4,
-        kind: NONNEG,
-        needs: Needs::Hand,
-        columns: one,
-        apply: |d, f| {
-            let x = d.number()?;
-            with_hand(f, |h| h.force_limit = x);
-            Ok(())
-        },
-    },
-    Key {
-        name: "hand_stiffness",
-        stream: 5,
-        kind: NONNEG,
-        needs: Needs::Hand,
-        columns: one,
-        apply: |d, f| {
-            let x = d.number()?;
-            with_hand(f, |h| h.stiffness = x);
-            Ok(())
-        },
-    },
-    Key {
-        name: "grasp",
-        stream: 6,
-        kind: ANY,
-        needs: Needs::Hand,
-        columns: one,
+    number("force_limit", 4, NONNEG, Needs::Hand, |f, x| {
+        with_hand(f, |h| h.force_limit = x)
+    }),
+    number("hand_stiffness", 5, NONNEG, Needs::Hand, |f, x| {
+        with_hand(f, |h| h.stiffness = x)
+    }),
+    number("grasp", 6, ANY, Needs::Hand, |f, x| {
         // The hold (release − grasp) is kept.
-        apply: |d, f| {
-            let x = d.number()?;
-            with_hand(f, |h| {
-                let hold = h.release - h.grasp;
-                h.grasp = x;
-                h.release = x + hold;
-            });
-            Ok(())
-        },
-    },
-    Key {
-        name: "hold",
-        stream: 7,
-        kind: POS,
-        needs: Needs::Hand,
-        columns: one,
-        apply: |d, f| {
-            let x = d.number()?;
-            with_hand(f, |h| h.release = h.grasp + x);
-            Ok(())
-        },
-    },
+        with_hand(f, |h| {
+            let hold = h.release - h.grasp;
+            h.grasp = x;
+            h.release = x + hold;
+        })
+    }),
+    number("hold", 7, POS, Needs::Hand, |f, x| {
+        with_hand(f, |h| h.release = h.grasp + x)
+    }),
     Key {
         name: "impulses",
         stream: 8,
@@ -343,7 +339,7 @@ pub(crate) const KEYS: [Key; 17] = [
             .map(String::from)
             .into()
         },
-        apply: apply_impulses,
+        apply: Apply::Draws(apply_impulses),
     },
     Key {
         name: "trajectory_end_offset",
@@ -351,13 +347,13 @@ pub(crate) const KEYS: [Key; 17] = [
         kind: Kind::Vector,
         needs: Needs::Waypoints,
         columns: xyz,
-        apply: |d, f| {
+        apply: Apply::Draws(|d, f| {
             let off = d.vector()?;
             if let Some(w) = f.trajectory.waypoints.last_mut() {
                 w.offset = (Vector3::from(w.offset) + off).into();
             }
             Ok(())
-        },
+        }),
     },
     Key {
         name: "trajectory_end_rotation",
@@ -365,13 +361,13 @@ pub(crate) const KEYS: [Key; 17] = [
         kind: Kind::Vector,
         needs: Needs::Waypoints,
         columns: xyz,
-        apply: |d, f| {
+        apply: Apply::Draws(|d, f| {
             let off = d.vector()?;
             if let Some(w) = f.trajectory.waypoints.last_mut() {
                 w.rotation = (Vector3::from(w.rotation) + off).into();
             }
             Ok(())
-        },
+        }),
     },
     Key {
         name: "q0_perturbation",
@@ -379,46 +375,20 @@ pub(crate) const KEYS: [Key; 17] = [
         kind: ANY,
         needs: Needs::SixJoints,
         columns: per_joint,
-        apply: |d, f| {
+        apply: Apply::Draws(|d, f| {
             for q in &mut f.robot.q0 {
                 *q += d.number()?;
             }
             Ok(())
-        },
+        }),
     },
-    Key {
-        name: "noise_std",
-        stream: 12,
-        kind: NONNEG,
-        needs: Needs::Nothing,
-        columns: one,
-        apply: |d, f| {
-            f.sensors.noise_std = d.number()?;
-            Ok(())
-        },
-    },
-    Key {
-        name: "bias",
-        stream: 13,
-        kind: ANY,
-        needs: Needs::Nothing,
-        columns: one,
-        apply: |d, f| {
-            f.sensors.bias = d.number()?;
-            Ok(())
-        },
-    },
-    Key {
-        name: "lowpass_hz",
-        stream: 14,
-        kind: NONNEG,
-        needs: Needs::Nothing,
-        columns: one,
-        apply: |d, f| {
-            f.sensors.lowpass_hz = d.number()?;
-            Ok(())
-        },
-    },
+    number("noise_std", 12, NONNEG, Needs::Nothing, |f, x| {
+        f.sensors.noise_std = x
+    }),
+    number("bias", 13, ANY, Needs::Nothing, |f, x| f.sensors.bias = x),
+    number("lowpass_hz", 14, NONNEG, Needs::Nothing, |f, x| {
+        f.sensors.lowpass_hz = x
+    }),
     Key {
         name: "delay_steps",
         stream: 15,
@@ -427,10 +397,10 @@ pub(crate) const KEYS: [Key; 17] = [
         },
         needs: Needs::Nothing,
         columns: one,
-        apply: |d, f| {
+        apply: Apply::Draws(|d, f| {
             f.sensors.delay_steps = d.integer()?;
             Ok(())
-        },
+        }),
     },
     Key {
         name: "mass_scale_percent",
@@ -442,7 +412,7 @@ pub(crate) const KEYS: [Key; 17] = [
         needs: Needs::Nothing,
         columns: per_joint,
         // Link i's scale × (1 + p_i/100), from the scenario's one (all links) or six scales.
-        apply: |d, f| {
+        apply: Apply::Draws(|d, f| {
             let base: Vec<f64> = match f.plant.mass_scale.len() {
                 6 => f.plant.mass_scale.clone(),
                 1 => vec![f.plant.mass_scale[0]; 6],
@@ -454,21 +424,12 @@ pub(crate) const KEYS: [Key; 17] = [
             }
             f.plant.mass_scale = scale;
             Ok(())
-        },
+        }),
     },
-    Key {
-        name: "payload_mass",
-        stream: 17,
-        kind: NONNEG,
-        needs: Needs::Nothing,
-        columns: one,
-        apply: |d, f| {
-            let mass = d.number()?;
-            let com = f.plant.payload.as_ref().map_or([0.0; 3], |p| p.com);
-            f.plant.payload = Some(PayloadSpec { mass, com });
-            Ok(())
-        },
-    },
+    number("payload_mass", 17, NONNEG, Needs::Nothing, |f, mass| {
+        let com = f.plant.payload.as_ref().map_or([0.0; 3], |p| p.com);
+        f.plant.payload = Some(PayloadSpec { mass, com });
+    }),
 ];
 
 /// The key named `name`.
@@ -569,7 +530,9 @@ mod tests {
                 rng: rand::SeedableRng::seed_from_u64(1),
                 values: &mut values,
             };
-            (key.apply)(&mut d, &mut f).unwrap_or_else(|e| panic!("{}: {e}", key.name));
+            key.apply
+                .run(&mut d, &mut f)
+                .unwrap_or_else(|e| panic!("{}: {e}", key.name));
             assert_eq!(
                 values.len(),
                 (key.columns)(key.name, &file).len(),

@@ -159,8 +159,7 @@ pub enum SweepError {
     },
 }
 
-/// Draw `index` of a sweep as a scenario file, with the sweep's duration and the given form: the
-
+/// What one job of a sweep gave.
 enum Outcome {
     Row(RunRow),
     Invalid(InvalidDraw),
