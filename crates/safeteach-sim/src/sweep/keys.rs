@@ -1,4 +1,4 @@
-//! The keys of the `[sweep]` table, each described once in [`KEYS`]: its name, its fixed ChaCha8
+//! The keys of the `[sweep]` table, each described once in `KEYS`: its name, its fixed ChaCha8
 //! stream, the kind of distribution it takes, what the scenario must have for it, the columns it
 //! adds to `runs.csv` and how its draw changes the scenario. Adding a key is adding one entry.
 //!

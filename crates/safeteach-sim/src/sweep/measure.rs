@@ -124,7 +124,7 @@ pub struct RunRowCore {
     pub max_torque_rate: f64,
     /// Steps flagged `effort_limit`.
     pub effort_limit_steps: usize,
-    /// Bit set of the statuses seen ([`status_names`]).
+    /// Bit set of the statuses seen ([`super::status_names`]).
     pub statuses: u32,
     /// Union of the flags seen.
     pub flags: StepFlags,

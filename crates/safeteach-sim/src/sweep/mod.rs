@@ -20,22 +20,23 @@
 //!
 //! | file | holds |
 //! |---|---|
-//! | [`spec`] | the distributions and the typed `[sweep]` table, parsed and checked |
-//! | [`keys`] | the table of keys: name, stream, kind, what it needs, columns, how it is applied |
-//! | [`draw`](mod@draw) | seeds, and a draw as an ordinary scenario |
-//! | [`measure`](mod@measure) | the ground truth of one run |
-//! | [`stats`] | rates, bounds, quantiles, correlations per form |
-//! | [`output`] | `runs.csv`, `sweep.json`, replay scenarios |
-//! | [`plots`] | the margin histogram and scatter plots |
+//! | `spec.rs` | the distributions and the typed `[sweep]` table, parsed and checked |
+//! | `keys.rs` | the table of keys: name, stream, kind, what it needs, columns, how it is applied |
+//! | `draw.rs` | seeds, and a draw as an ordinary scenario |
+//! | `measure.rs` | the ground truth of one run |
+//! | `stats.rs` | rates, bounds, quantiles, correlations per form |
+//! | `output.rs` | `runs.csv`, `sweep.json`, replay scenarios |
+//! | `plots.rs` | the margin histogram and scatter plots |
+//! | `names.rs` | names of forms and statuses as the sweep writes them |
 
-pub mod draw;
+mod draw;
 pub mod keys;
-pub mod measure;
-pub mod names;
-pub mod output;
+mod measure;
+mod names;
+mod output;
 pub mod plots;
-pub mod spec;
-pub mod stats;
+mod spec;
+mod stats;
 
 pub use draw::{draw, draw_named, drawn_file, run_seed};
 pub use measure::{measure, RunRowCore, VIOLATION_TOLERANCE_M};

@@ -62,7 +62,7 @@ const IMPULSE_KEYS: [(&str, bool); 5] = [
 /// Largest accepted `impulses.count`.
 const MAX_IMPULSES: f64 = 100.0;
 
-/// The distribution of one `[sweep]` key, of the key's [`Kind`].
+/// The distribution of one `[sweep]` key, of the kind the key takes.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum Dist {
@@ -94,7 +94,7 @@ impl std::fmt::Debug for Entry {
 }
 
 /// The `[sweep]` table of a scenario, typed: the keys it gives, in the order of
-/// [`super::keys::KEYS`] (the order they are drawn and applied). Serialises as a map from key to
+/// `KEYS` of [`super::keys`] (the order they are drawn and applied). Serialises as a map from key to
 /// distribution.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SweepSpec {
