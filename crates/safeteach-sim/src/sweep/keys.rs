@@ -63,6 +63,8 @@ pub(crate) struct Key {
 pub(crate) enum Apply {
     /// One number is drawn, recorded, and set by the function.
     Number(fn(&mut ScenarioFile, f64)),
+    /// One 3-vector is drawn, recorded (x, y, z), and applied by the function.
+    Vector(fn(&mut ScenarioFile, Vector3<f64>)),
     /// The function draws what it needs from [`Draw`] (which records it) and changes the
     /// scenario; `Err` is the reason, for an error naming the key.
     Draws(fn(&mut Draw<'_>, &mut ScenarioFile) -> Result<(), String>),
@@ -75,6 +77,11 @@ impl Apply {
             Apply::Number(set) => {
                 let x = d.number()?;
                 set(f, x);
+                Ok(())
+            }
+            Apply::Vector(add) => {
+                let v = d.vector()?;
+                add(f, v);
                 Ok(())
             }
             Apply::Draws(apply) => apply(d, f),
@@ -230,6 +237,28 @@ const POS: Kind = Kind::Number {
     what: "must be > 0",
 };
 
+/// A key that draws one 3-vector (columns `<key>_x`, `<key>_y`, `<key>_z`) and applies it.
+const fn vector(
+    name: &'static str,
+    stream: u64,
+    needs: Needs,
+    add: fn(&mut ScenarioFile, Vector3<f64>),
+) -> Key {
+    Key {
+        name,
+        stream,
+        kind: Kind::Vector,
+        needs,
+        columns: xyz,
+        apply: Apply::Vector(add),
+    }
+}
+
+/// `a + b`.
+fn plus(a: [f64; 3], b: Vector3<f64>) -> [f64; 3] {
+    (Vector3::from(a) + b).into()
+}
+
 /// One column named after the key.
 fn one(key: &'static str, _: &ScenarioFile) -> Vec<String> {
     vec![key.into()]
@@ -281,8 +310,8 @@ pub(crate) const KEYS: [Key; 17] = [
             for o in &mut f.obstacles {
                 let off = d.vector()?;
                 match (&mut o.center, &mut o.center_from_start) {
-                    (Some(c), _) => *c = (Vector3::from(*c) + off).into(),
-                    (None, Some(c)) => *c = (Vector3::from(*c) + off).into(),
+                    (Some(c), _) => *c = plus(*c, off),
+                    (None, Some(c)) => *c = plus(*c, off),
                     (None, None) => {}
                 }
             }
@@ -294,20 +323,9 @@ pub(crate) const KEYS: [Key; 17] = [
             o.safety_distance = x;
         }
     }),
-    Key {
-        name: "target_offset",
-        stream: 3,
-        kind: Kind::Vector,
-        needs: Needs::Hand,
-        columns: xyz,
-        apply: Apply::Draws(|d, f| {
-            let off = d.vector()?;
-            with_hand(f, |h| {
-                h.target.offset = (Vector3::from(h.target.offset) + off).into()
-            });
-            Ok(())
-        }),
-    },
+    vector("target_offset", 3, Needs::Hand, |f, off| {
+        with_hand(f, |h| h.target.offset = plus(h.target.offset, off))
+    }),
     number("force_limit", 4, NONNEG, Needs::Hand, |f, x| {
         with_hand(f, |h| h.force_limit = x)
     }),
@@ -341,34 +359,16 @@ pub(crate) const KEYS: [Key; 17] = [
         },
         apply: Apply::Draws(apply_impulses),
     },
-    Key {
-        name: "trajectory_end_offset",
-        stream: 9,
-        kind: Kind::Vector,
-        needs: Needs::Waypoints,
-        columns: xyz,
-        apply: Apply::Draws(|d, f| {
-            let off = d.vector()?;
-            if let Some(w) = f.trajectory.waypoints.last_mut() {
-                w.offset = (Vector3::from(w.offset) + off).into();
-            }
-            Ok(())
-        }),
-    },
-    Key {
-        name: "trajectory_end_rotation",
-        stream: 10,
-        kind: Kind::Vector,
-        needs: Needs::Waypoints,
-        columns: xyz,
-        apply: Apply::Draws(|d, f| {
-            let off = d.vector()?;
-            if let Some(w) = f.trajectory.waypoints.last_mut() {
-                w.rotation = (Vector3::from(w.rotation) + off).into();
-            }
-            Ok(())
-        }),
-    },
+    vector("trajectory_end_offset", 9, Needs::Waypoints, |f, off| {
+        if let Some(w) = f.trajectory.waypoints.last_mut() {
+            w.offset = plus(w.offset, off);
+        }
+    }),
+    vector("trajectory_end_rotation", 10, Needs::Waypoints, |f, off| {
+        if let Some(w) = f.trajectory.waypoints.last_mut() {
+            w.rotation = plus(w.rotation, off);
+        }
+    }),
     Key {
         name: "q0_perturbation",
         stream: 11,
