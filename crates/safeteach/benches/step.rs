@@ -6,8 +6,9 @@
 #![allow(missing_docs)] // criterion's macros generate undocumented items
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::{SMatrix, UnitQuaternion, Vector3};
-use safeteach::barrier::sphere::{sphere_row, BarrierState};
+use nalgebra::{UnitQuaternion, Vector3};
+use safeteach::barrier::sphere::sphere_row;
+use safeteach::barrier::BarrierState;
 use safeteach::lyapunov::choose_alpha;
 use safeteach::qp::QpWorkspace;
 use safeteach::tank::{dissipated_power, stiffness_power, Tank};
@@ -84,18 +85,8 @@ fn bench(c: &mut Criterion) {
     });
     compute_control_terms(&m, &mut d, &q, &qd);
     let Obstacle::Sphere(sphere) = near;
-    let st = BarrierState {
-        rho: d.o_t_ee.translation.vector,
-        v: Vector3::new(d.tool_velocity[0], d.tool_velocity[1], d.tool_velocity[2]),
-        w: SMatrix::<f64, 3, 6>::from_fn(|i, j| d.mxi_inv[(i, j)]),
-        c: Vector3::new(
-            d.mxi_inv_cxi_xid[0],
-            d.mxi_inv_cxi_xid[1],
-            d.mxi_inv_cxi_xid[2],
-        ),
-        phi_v: Vector3::zeros(),
-        kd: Vec6::new(0.0, 60.0, 0.0, 0.1, 0.0, 0.0),
-    };
+    let kd = Vec6::new(0.0, 60.0, 0.0, 0.1, 0.0, 0.0);
+    let st = BarrierState::new(DynamicsForm::Exact, 2.0, &d, kd);
     c.bench_function("stage/barrier", |b| {
         b.iter(|| {
             black_box(sphere_row(

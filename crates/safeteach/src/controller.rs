@@ -1,17 +1,32 @@
-//! The 1 ms step of the safety-filtered compliance controller (Sec. III), in the order of
-//! `../shared/STYLE.md`: dynamics → pose error → nominal impedance (22) → barrier rows (42)–(44)
-//! → QP (47) → compliance variation (48)–(51) and tank (57)–(67) → joint torque (16).
+//! The 1 ms step of the safety-filtered compliance controller (Sec. III) as a sequence of named
+//! stages, each a method below that reads the previous stages' results from the controller's
+//! per-step state (`StepState`) and writes its own:
+//!
+//! 1. `checks`: time stamp, finite input, joint limits, joint speeds;
+//! 2. `dynamics`: kinematics and the operational-space dynamics (11)–(19) at `(q, q̇)`, the
+//!    estimate `F̂_ext`, and the plausibility of the estimate and the reference;
+//! 3. `impedance`: pose error and the nominal impedance `k^d` (20)–(22);
+//! 4. `rows`: one barrier row (42)–(44) per obstacle, in the chosen dynamics form;
+//! 5. `qp`: the projection QP (45)–(47), and its fallback when the rows contradict each other;
+//! 6. `booking`: the compliance variation (48)–(51) booked with the tank (57)–(67), `α` and the
+//!    Lyapunov function (52)–(54);
+//! 7. `command`: the joint torque (16).
+//!
+//! A stage that fails returns a [`FaultReason`] and the step sends the safe command instead
+//! (`fault`); either way `finish` adds the torque-rate and effort-limit flags.
 
-use crate::barrier::sphere::{sphere_row, BarrierState};
+use crate::barrier::sphere::sphere_row;
+use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
 use crate::pose_error::pose_error;
 use crate::qp::{QpStatus, QpWorkspace};
 use crate::settings::{DynamicsForm, Obstacle, Settings};
 use crate::status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
+use crate::step_io::{Command, ExternalEstimate, StepInput, StepRecord, StepTiming};
 use crate::tank::{dissipated_power, stiffness_power, Tank, TankUpdate};
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::ControllerError;
-use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use safeteach_dynamics::algorithm::operational_space::ILL_CONDITIONED;
 use safeteach_dynamics::{
     compute_all_terms, compute_control_terms, forward_kinematics, gravity, Data, JointVec, Mat6,
@@ -23,201 +38,6 @@ pub const MAX_OBSTACLES: usize = 8;
 /// Row capacity of the QP (obstacles now; torque limits later).
 pub const QP_CAPACITY: usize = 16;
 
-/// The external-force estimate given to the step.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ExternalEstimate<const N: usize> {
-    /// Estimated external joint torque `τ̂_ext` (Nm); `F̂_ext = J⁻ᵀ τ̂_ext`.
-    JointTorque(JointVec<N>),
-    /// Estimated external wrench at the tool `F̂_ext` `[N; Nm]`, base frame.
-    Wrench(Vec6),
-}
-
-/// The reference pose `ξ_d` and twist `ξ̇_d` of the impedance.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Reference {
-    /// Position `ρ_d` (m, base frame).
-    pub position: Vector3<f64>,
-    /// Orientation (base frame).
-    pub orientation: UnitQuaternion<f64>,
-    /// Twist `ξ̇_d` `[m/s; rad/s]` (zero for a set-point).
-    pub twist: Vec6,
-}
-
-/// Input of one step.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepInput<const N: usize> {
-    /// Time (s).
-    pub time: f64,
-    /// Joint positions (rad).
-    pub q: JointVec<N>,
-    /// Joint velocities (rad/s).
-    pub qd: JointVec<N>,
-    /// External force estimate.
-    pub external: ExternalEstimate<N>,
-    /// Reference.
-    pub reference: Reference,
-}
-
-/// Everything one step computed, for logs and figures (`Copy`, fixed size).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepRecord {
-    /// Time (s).
-    pub time: f64,
-    /// Status.
-    pub status: StepStatus,
-    /// Flags.
-    pub flags: StepFlags,
-    /// Tool position `ρ` (m).
-    pub rho: Vector3<f64>,
-    /// Tool twist `ξ̇` `[m/s; rad/s]`.
-    pub xid: Vec6,
-    /// Pose error `Δξ` `[m; rad]`.
-    pub dxi: Vec6,
-    /// `F̂_ext` `[N; Nm]`.
-    pub fext_hat: Vec6,
-    /// Nominal control `k^d` (22) `[N; Nm]`.
-    pub kd: Vec6,
-    /// QP solution `u*` `[N; Nm]`.
-    pub u: Vec6,
-    /// Correction `Δu = u* − k^d` `[N; Nm]`.
-    pub du: Vec6,
-    /// Varied stiffness `K'` (49).
-    pub k_prime: Mat6,
-    /// Varied damping `D'` (50).
-    pub d_prime: Mat6,
-    /// Share of `Δu` explained by stiffness (1: only `ΔK`, as in the paper's experiment).
-    pub stiffness_share: f64,
-    /// Residual `‖ΔK Δξ − ΔD ξ̇ − Δu‖` of (51) (N).
-    pub decomposition_residual: f64,
-    /// Number of obstacles (valid entries of the arrays below).
-    pub obstacles: usize,
-    /// `h` (31) per obstacle (m/s).
-    pub h: [f64; MAX_OBSTACLES],
-    /// `‖Δρ‖` per obstacle (m).
-    pub distance: [f64; MAX_OBSTACLES],
-    /// `‖Δρ‖ − D_s` per obstacle (m).
-    pub margin: [f64; MAX_OBSTACLES],
-    /// `A_CBF` per obstacle.
-    pub a_cbf: [Vec6; MAX_OBSTACLES],
-    /// `b_CBF` per obstacle.
-    pub b_cbf: [f64; MAX_OBSTACLES],
-    /// Whether each row is active at the QP solution.
-    pub row_active: [bool; MAX_OBSTACLES],
-    /// QP outcome.
-    pub qp: QpRecord,
-    /// Tank energy `T` after the step (J).
-    pub tank_energy: f64,
-    /// `φ`, `σ`.
-    pub tank_phi: f64,
-    /// `σ`.
-    pub tank_sigma: f64,
-    /// `P_D` (58) (W).
-    pub p_d: f64,
-    /// `P_K` (59) (W).
-    pub p_k: f64,
-    /// `α` (53).
-    pub alpha: f64,
-    /// The bound of (53) that `α` stays below.
-    pub alpha_bound: f64,
-    /// `V` (52) with `K` (J).
-    pub lyapunov_v: f64,
-    /// `H`: (52) with `K'` (J).
-    pub lyapunov_h: f64,
-    /// Condition number of `J`.
-    pub jacobian_condition: f64,
-    /// Largest `|τᵢ − τᵢ,prev| / dt` (Nm/s), 0 on the first step.
-    pub max_torque_rate: f64,
-}
-
-impl StepRecord {
-    fn empty(time: f64) -> Self {
-        let z = Vec6::zeros();
-        Self {
-            time,
-            status: StepStatus::Nominal,
-            flags: StepFlags::default(),
-            rho: Vector3::zeros(),
-            xid: z,
-            dxi: z,
-            fext_hat: z,
-            kd: z,
-            u: z,
-            du: z,
-            k_prime: Mat6::zeros(),
-            d_prime: Mat6::zeros(),
-            stiffness_share: 1.0,
-            decomposition_residual: 0.0,
-            obstacles: 0,
-            h: [0.0; MAX_OBSTACLES],
-            distance: [0.0; MAX_OBSTACLES],
-            margin: [0.0; MAX_OBSTACLES],
-            a_cbf: [z; MAX_OBSTACLES],
-            b_cbf: [0.0; MAX_OBSTACLES],
-            row_active: [false; MAX_OBSTACLES],
-            qp: QpRecord {
-                status: QpStatus::Solved,
-                rows: 0,
-                active: 0,
-                iterations: 0,
-                kkt: 0.0,
-            },
-            tank_energy: 0.0,
-            tank_phi: 0.0,
-            tank_sigma: 0.0,
-            p_d: 0.0,
-            p_k: 0.0,
-            alpha: 0.0,
-            alpha_bound: 0.0,
-            lyapunov_v: 0.0,
-            lyapunov_h: 0.0,
-            jacobian_condition: 0.0,
-            max_torque_rate: 0.0,
-        }
-    }
-
-    /// Smallest `h` over the obstacles (`+∞` without obstacles).
-    pub fn min_h(&self) -> f64 {
-        self.h[..self.obstacles]
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
-    }
-
-    /// Smallest margin `‖Δρ‖ − D_s` over the obstacles (`+∞` without obstacles).
-    pub fn min_margin(&self) -> f64 {
-        self.margin[..self.obstacles]
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
-    }
-
-    /// Whether a safety constraint changed the command.
-    pub fn active(&self) -> bool {
-        self.status == StepStatus::Constrained
-    }
-}
-
-/// The command of one step.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Command<const N: usize> {
-    /// Joint torque `τ = Jᵀ F` (16) including gravity compensation (Nm). Always finite.
-    pub tau: JointVec<N>,
-    /// `τ − G(q)`: what a Franka robot takes (it adds gravity itself) (Nm). Always finite.
-    pub tau_without_gravity: JointVec<N>,
-    /// The step's record (a function of the inputs alone: equal across runs).
-    pub record: StepRecord,
-    /// Wall-clock measurements of the step, kept beside the record.
-    pub timing: StepTiming,
-}
-
-/// Wall-clock measurements of one step (they differ from run to run, unlike the record).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct StepTiming {
-    /// Wall time of the QP solve (ns), measured with the monotonic clock; 0 when the step
-    /// ended before the QP.
-    pub qp_ns: u32,
-}
-
 /// One candidate split of `Δu` into `ΔK Δξ − ΔD ξ̇`, with what the tank would do with it.
 #[derive(Clone, Copy)]
 struct Booking {
@@ -228,6 +48,49 @@ struct Booking {
     update: TankUpdate,
     share: f64,
 }
+
+/// What the stages of the current step computed so far (overwritten by every step). The
+/// record is filled stage by stage; the quantities below enter it in the `command` stage, so
+/// that the record of a step that faults earlier holds only what the stages before the fault
+/// computed.
+#[derive(Clone, Copy, Debug)]
+struct StepState {
+    /// The record being filled.
+    rec: StepRecord,
+    /// Tool position `ρ` (m).
+    rho: Vector3<f64>,
+    /// Tool twist `ξ̇` `[m/s; rad/s]`.
+    xid: Vec6,
+    /// `F̂_ext` `[N; Nm]`.
+    fext_hat: Vec6,
+    /// Pose error `Δξ` `[m; rad]`.
+    dxi: Vec6,
+    /// Nominal control `k^d` (22) `[N; Nm]`.
+    kd: Vec6,
+    /// QP solution `u*` `[N; Nm]`.
+    u: Vec6,
+    /// Correction `Δu = u* − k^d` `[N; Nm]`.
+    du: Vec6,
+}
+
+impl StepState {
+    fn new(time: f64) -> Self {
+        let z = Vec6::zeros();
+        Self {
+            rec: StepRecord::empty(time),
+            rho: Vector3::zeros(),
+            xid: z,
+            fext_hat: z,
+            dxi: z,
+            kd: z,
+            u: z,
+            du: z,
+        }
+    }
+}
+
+/// The joint torque of a step: with gravity compensation (`tau`) and without (`tau_ng`).
+type Torque<const N: usize> = (JointVec<N>, JointVec<N>);
 
 /// The safety-filtered Cartesian compliance controller for a 6-DoF arm.
 ///
@@ -251,6 +114,8 @@ pub struct Controller<const N: usize> {
     prev_tau: Option<JointVec<N>>,
     prev_time: Option<f64>,
     unsafe_since_start: bool,
+    /// The current step's stage results.
+    state: StepState,
     timing: StepTiming,
 }
 
@@ -293,6 +158,7 @@ impl<const N: usize> Controller<N> {
             prev_tau: None,
             prev_time: None,
             unsafe_since_start: true,
+            state: StepState::new(0.0),
             timing: StepTiming::default(),
         })
     }
@@ -338,14 +204,253 @@ impl<const N: usize> Controller<N> {
             && r.twist.iter().all(|x| x.is_finite())
     }
 
+    /// One control step: the stages in order, the first failing one sending the safe command
+    /// instead. Allocates nothing; never panics; the torque is always finite.
+    pub fn step(&mut self, input: &StepInput<N>) -> Command<N> {
+        self.state = StepState::new(input.time);
+        self.timing = StepTiming::default();
+        let torque = self
+            .checks(input)
+            .and_then(|()| self.dynamics(input))
+            .map(|()| self.impedance(input))
+            .map(|()| self.rows())
+            .and_then(|()| self.qp())
+            .map(|()| self.booking())
+            .and_then(|()| self.command());
+        match torque {
+            Ok((tau, tau_ng)) => self.finish(input, tau, tau_ng),
+            Err(reason) => self.fault(input, reason),
+        }
+    }
+
+    /// Stage 1, checks of the raw input: the time stamp (flag only), finite numbers, the joint
+    /// limits and the joint speeds.
+    fn checks(&mut self, input: &StepInput<N>) -> Result<(), FaultReason> {
+        let s = &self.settings;
+        let dt = s.dt;
+        let flags = &mut self.state.rec.flags;
+        match self.prev_time {
+            Some(t0) if ((input.time - t0) - dt).abs() <= 0.5 * dt => {}
+            Some(_) => flags.insert(StepFlag::TimeIrregular),
+            None => {}
+        }
+        if !Self::input_finite(input) {
+            return Err(FaultReason::NonFiniteInput);
+        }
+        if !self.model.within_limits(&input.q, s.position_limit_margin) {
+            return Err(FaultReason::OutsideJointLimits);
+        }
+        let vmax = self.model.limits().velocity;
+        if (0..N).any(|i| input.qd[i].abs() > s.max_velocity_factor * vmax[i]) {
+            return Err(FaultReason::ImplausibleInput);
+        }
+        Ok(())
+    }
+
+    /// Stage 2, kinematics and dynamics: the tool pose and twist, `J`, `M_ξ`, `C_ξ ξ̇`, `G_ξ`
+    /// (11)–(19) at `(q, q̇)` (the whole `C_ξ` for the paper form's `Φ` (35)), and
+    /// `F̂_ext = J⁻ᵀ τ̂_ext`. Faults when the mass matrix has no Cholesky factor, the Jacobian is
+    /// singular or too ill-conditioned, or the estimate or the reference is implausible.
+    fn dynamics(&mut self, input: &StepInput<N>) -> Result<(), FaultReason> {
+        let s = &self.settings;
+        let os = if s.form == DynamicsForm::Paper {
+            compute_all_terms(&self.model, &mut self.data, &input.q, &input.qd)
+        } else {
+            compute_control_terms(&self.model, &mut self.data, &input.q, &input.qd)
+        };
+        if !self.data.mass_chol_ok {
+            return Err(FaultReason::MassMatrix);
+        }
+        let st = &mut self.state;
+        st.rec.jacobian_condition = self.data.jacobian_condition;
+        if !os.is_valid() || self.data.jacobian_condition > s.max_jacobian_condition {
+            return Err(FaultReason::SingularJacobian);
+        }
+        if self.data.jacobian_condition > ILL_CONDITIONED.min(s.max_jacobian_condition) * 0.1 {
+            st.rec.flags.insert(StepFlag::IllConditioned);
+        }
+        let d = &self.data;
+        st.xid = d.tool_velocity;
+        st.rho = d.o_t_ee.translation.vector;
+        st.fext_hat = match &input.external {
+            ExternalEstimate::JointTorque(t) => d.jacobian_inverse.tr_mul(t),
+            ExternalEstimate::Wrench(w) => *w,
+        };
+        let ext_tau = d.jacobian.tr_mul(&st.fext_hat);
+        let eff = self.model.limits().effort;
+        let r = &input.reference;
+        let (lin_ref, ang_ref) = (
+            r.twist.fixed_rows::<3>(0).norm(),
+            r.twist.fixed_rows::<3>(3).norm(),
+        );
+        if (0..N).any(|i| ext_tau[i].abs() > s.max_external_factor * eff[i])
+            || (r.position - st.rho).norm() > s.max_reference_distance
+            || lin_ref > s.max_reference_speed[0]
+            || ang_ref > s.max_reference_speed[1]
+        {
+            return Err(FaultReason::ImplausibleInput);
+        }
+        Ok(())
+    }
+
+    /// Stage 3, the nominal impedance (22): the pose error `Δξ` (20)–(21) and
+    /// `k^d = K Δξ − D (ξ̇ − ξ̇_d) + F̂_ext`.
+    fn impedance(&mut self, input: &StepInput<N>) {
+        let r = &input.reference;
+        let st = &mut self.state;
+        let rot = UnitQuaternion::from_rotation_matrix(&self.data.o_t_ee.rotation);
+        st.dxi = pose_error(&r.position, &r.orientation, &st.rho, &rot);
+        st.kd = self.k * st.dxi - self.d * (st.xid - r.twist) + st.fext_hat;
+    }
+
+    /// Stage 4, the barrier rows (42)–(44): one row `a u ≤ b` per obstacle, from the tool
+    /// acceleration that the dynamics form predicts ([`BarrierState::new`]); flags the
+    /// boundary, an unsafe state (`h < 0`) and a start outside the safe set.
+    fn rows(&mut self) {
+        let s = &self.settings;
+        let st = &mut self.state;
+        let bs = BarrierState::new(s.form, s.kinematic_mass, &self.data, st.kd);
+        let rec = &mut st.rec;
+        rec.obstacles = self.obstacles.len();
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let row = match o {
+                Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &bs),
+            };
+            self.rows_a[i] = row.a;
+            self.rows_b[i] = row.b;
+            rec.h[i] = row.h;
+            rec.distance[i] = row.distance;
+            rec.margin[i] = row.margin;
+            rec.a_cbf[i] = row.a;
+            rec.b_cbf[i] = row.b;
+            if row.at_boundary {
+                rec.flags.insert(StepFlag::AtBoundary);
+            }
+            if row.h < 0.0 {
+                rec.flags.insert(StepFlag::Unsafe);
+            }
+        }
+        if self.unsafe_since_start && rec.flags.contains(StepFlag::Unsafe) {
+            rec.flags.insert(StepFlag::StartedUnsafe);
+        } else {
+            self.unsafe_since_start = false;
+        }
+    }
+
+    /// Stage 5, the QP (47): `u* = argmin ½‖u − k^d‖²` s.t. `A u ≤ b` (`Q = I` of (46)), warm
+    /// started from the last active set and timed. When the rows contradict each other the most
+    /// critical one (smallest `h`) alone is enforced; invalid input or the iteration bound is a
+    /// fault.
+    fn qp(&mut self) -> Result<(), FaultReason> {
+        let st = &mut self.state;
+        let rec = &mut st.rec;
+        let m = rec.obstacles;
+        let kd = st.kd;
+        let clock = std::time::Instant::now();
+        let sol = self
+            .qp
+            .solve_warm(&kd, &self.rows_a[..m], &self.rows_b[..m]);
+        self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
+        let kkt = sol
+            .residuals
+            .stationarity
+            .max(sol.residuals.primal)
+            .max(sol.residuals.complementarity);
+        rec.qp = QpRecord {
+            status: sol.status,
+            rows: m,
+            active: sol.active.as_slice().len(),
+            iterations: sol.iterations,
+            kkt,
+        };
+        for &i in sol.active.as_slice() {
+            if i < MAX_OBSTACLES {
+                rec.row_active[i] = true;
+            }
+        }
+        st.u = match sol.status {
+            QpStatus::Solved => sol.u,
+            QpStatus::Infeasible => {
+                // Enforce the most critical constraint alone (its row is never infeasible: a
+                // sphere's row is non-zero away from the centre).
+                rec.flags.insert(StepFlag::QpInfeasible);
+                let worst = (0..m)
+                    .min_by(|&a, &b| rec.h[a].total_cmp(&rec.h[b]))
+                    .unwrap_or(0);
+                let (a, b) = (self.rows_a[worst], self.rows_b[worst]);
+                let viol = a.dot(&kd) - b;
+                let an = a.norm_squared();
+                if viol > 0.0 && an > 0.0 {
+                    rec.row_active[worst] = true;
+                    kd - a * (viol / an)
+                } else {
+                    kd
+                }
+            }
+            QpStatus::InvalidInput | QpStatus::MaxIterations => return Err(FaultReason::Qp),
+        };
+        st.du = st.u - kd;
+        Ok(())
+    }
+
+    /// Stage 6, booking the correction: `Δu` split into the stiffness and damping variations
+    /// `ΔK Δξ − ΔD ξ̇ = Δu` (48)–(51) that the tank (57)–(67) can pay for ([`Self::book`]), the
+    /// tank updated, `α` (53) and the Lyapunov function (52) with `K` and with `K'`.
+    fn booking(&mut self) {
+        let (du, dxi, xid) = (self.state.du, self.state.dxi, self.state.xid);
+        let mut flags = self.state.rec.flags;
+        let b = self.book(&du, &dxi, &xid, &mut flags);
+        self.tank.commit(&b.update);
+        self.k_prime_prev = b.k_prime;
+        let (dk, dd) = (b.k_prime - self.k, b.d_prime - self.d);
+        let mxi = self.data.mxi;
+        let rec = &mut self.state.rec;
+        rec.flags = flags;
+        rec.decomposition_residual = (dk * dxi - dd * xid - du).norm();
+        rec.lyapunov_v = lyapunov(&xid, &dxi, &mxi, &self.k, b.alpha);
+        rec.lyapunov_h = lyapunov(&xid, &dxi, &mxi, &b.k_prime, b.alpha);
+        rec.k_prime = b.k_prime;
+        rec.d_prime = b.d_prime;
+        rec.stiffness_share = b.share;
+        rec.tank_energy = self.tank.energy();
+        rec.tank_phi = b.update.phi;
+        rec.tank_sigma = b.update.sigma;
+        rec.p_d = b.update.p_d;
+        rec.p_k = b.update.p_k;
+        rec.alpha = b.alpha;
+        rec.alpha_bound = b.alpha_bound;
+    }
+
+    /// Stage 7, the command (16): `F = u* − F̂_ext + G_ξ`, `τ = Jᵀ F`, and `τ − G(q)`; the status
+    /// is `Constrained` when the QP changed `k^d`. A non-finite torque is a fault.
+    fn command(&mut self) -> Result<Torque<N>, FaultReason> {
+        let st = &mut self.state;
+        let f = st.u - st.fext_hat + self.data.gxi;
+        let tau = self.data.jacobian.tr_mul(&f);
+        let g = self.data.gravity;
+        let constrained = st.du.iter().any(|x| *x != 0.0);
+        let rec = &mut st.rec;
+        rec.status = if constrained {
+            StepStatus::Constrained
+        } else {
+            StepStatus::Nominal
+        };
+        rec.rho = st.rho;
+        rec.xid = st.xid;
+        rec.dxi = st.dxi;
+        rec.fext_hat = st.fext_hat;
+        rec.kd = st.kd;
+        rec.u = st.u;
+        rec.du = st.du;
+        if !tau.iter().all(|x| x.is_finite()) {
+            return Err(FaultReason::NonFiniteTorque);
+        }
+        Ok((tau, tau - g))
+    }
+
     /// The safe command of a fault: gravity compensation (when `q` is finite) and joint damping
     /// `−d q̇` (when `q̇` is finite), each joint clamped to its effort limit.
-    fn fault(
-        &mut self,
-        input: &StepInput<N>,
-        reason: FaultReason,
-        mut rec: StepRecord,
-    ) -> Command<N> {
+    fn fault(&mut self, input: &StepInput<N>, reason: FaultReason) -> Command<N> {
         let g = if input.q.iter().all(|x| x.is_finite()) {
             forward_kinematics(&self.model, &mut self.data, &input.q);
             gravity(&self.model, &mut self.data);
@@ -368,19 +473,21 @@ impl<const N: usize> Controller<N> {
             let lim = if eff[i].is_finite() { eff[i] } else { f64::MAX };
             (g[i] + damp[i]).clamp(-lim, lim)
         });
-        rec.status = StepStatus::Fault(reason);
-        rec.tank_energy = self.tank.energy();
-        self.finish(input, tau, tau - g, rec)
+        self.state.rec.status = StepStatus::Fault(reason);
+        self.state.rec.tank_energy = self.tank.energy();
+        self.finish(input, tau, tau - g)
     }
 
+    /// The end of every step: the torque-rate and effort-limit flags, and what the next step
+    /// compares with.
     fn finish(
         &mut self,
         input: &StepInput<N>,
         tau: JointVec<N>,
         tau_ng: JointVec<N>,
-        mut rec: StepRecord,
     ) -> Command<N> {
         let dt = self.settings.dt;
+        let rec = &mut self.state.rec;
         if let Some(prev) = self.prev_tau {
             rec.max_torque_rate = (tau - prev).amax() / dt;
             if rec.max_torque_rate > self.settings.torque_rate_limit {
@@ -396,7 +503,7 @@ impl<const N: usize> Controller<N> {
         Command {
             tau,
             tau_without_gravity: tau_ng,
-            record: rec,
+            record: self.state.rec,
             timing: self.timing,
         }
     }
@@ -479,217 +586,5 @@ impl<const N: usize> Controller<N> {
             update,
             share: 1.0,
         }
-    }
-
-    /// One control step. Allocates nothing; never panics; the torque is always finite.
-    pub fn step(&mut self, input: &StepInput<N>) -> Command<N> {
-        let mut rec = StepRecord::empty(input.time);
-        self.timing = StepTiming::default();
-        let s = &self.settings;
-        let dt = s.dt;
-        match self.prev_time {
-            Some(t0) if ((input.time - t0) - dt).abs() <= 0.5 * dt => {}
-            Some(_) => rec.flags.insert(StepFlag::TimeIrregular),
-            None => {}
-        }
-        if !Self::input_finite(input) {
-            return self.fault(input, FaultReason::NonFiniteInput, rec);
-        }
-        if !self.model.within_limits(&input.q, s.position_limit_margin) {
-            return self.fault(input, FaultReason::OutsideJointLimits, rec);
-        }
-        let vmax = self.model.limits().velocity;
-        if (0..N).any(|i| input.qd[i].abs() > s.max_velocity_factor * vmax[i]) {
-            return self.fault(input, FaultReason::ImplausibleInput, rec);
-        }
-        // 1. Kinematics and dynamics.
-        let form = s.form;
-        let os = if form == DynamicsForm::Paper {
-            compute_all_terms(&self.model, &mut self.data, &input.q, &input.qd)
-        } else {
-            compute_control_terms(&self.model, &mut self.data, &input.q, &input.qd)
-        };
-        if !self.data.mass_chol_ok {
-            return self.fault(input, FaultReason::MassMatrix, rec);
-        }
-        rec.jacobian_condition = self.data.jacobian_condition;
-        if !os.is_valid() || self.data.jacobian_condition > self.settings.max_jacobian_condition {
-            return self.fault(input, FaultReason::SingularJacobian, rec);
-        }
-        if self.data.jacobian_condition
-            > ILL_CONDITIONED.min(self.settings.max_jacobian_condition) * 0.1
-        {
-            rec.flags.insert(StepFlag::IllConditioned);
-        }
-        let d = &self.data;
-        let xid = d.tool_velocity;
-        let fext_hat = match &input.external {
-            ExternalEstimate::JointTorque(t) => d.jacobian_inverse.tr_mul(t),
-            ExternalEstimate::Wrench(w) => *w,
-        };
-        let ext_tau = d.jacobian.tr_mul(&fext_hat);
-        let eff = self.model.limits().effort;
-        let r = &input.reference;
-        let (lin_ref, ang_ref) = (
-            r.twist.fixed_rows::<3>(0).norm(),
-            r.twist.fixed_rows::<3>(3).norm(),
-        );
-        if (0..N).any(|i| ext_tau[i].abs() > s.max_external_factor * eff[i])
-            || (r.position - d.o_t_ee.translation.vector).norm() > s.max_reference_distance
-            || lin_ref > s.max_reference_speed[0]
-            || ang_ref > s.max_reference_speed[1]
-        {
-            return self.fault(input, FaultReason::ImplausibleInput, rec);
-        }
-        // 2. Pose error.
-        let rho = d.o_t_ee.translation.vector;
-        let rot = UnitQuaternion::from_rotation_matrix(&d.o_t_ee.rotation);
-        let dxi = pose_error(&r.position, &r.orientation, &rho, &rot);
-        // 3. Nominal impedance (22): k^d = K Δξ − D (ξ̇ − ξ̇_d) + F̂_ext.
-        let kd = self.k * dxi - self.d * (xid - r.twist) + fext_hat;
-        // 4. Barrier rows (42)–(44).
-        let v = Vector3::new(xid[0], xid[1], xid[2]);
-        let phi_v = if form == DynamicsForm::Paper {
-            let prod = d.mxi_inv * d.cxi;
-            let phi: Matrix3<f64> = prod.fixed_view::<3, 3>(0, 0).into();
-            phi * v
-        } else {
-            Vector3::zeros()
-        };
-        let (w, c) = if form == DynamicsForm::Kinematic {
-            // A point mass: v̇ = f / m_k, nothing else.
-            let inv_m = 1.0 / s.kinematic_mass;
-            (
-                SMatrix::<f64, 3, 6>::from_fn(|i, j| if i == j { inv_m } else { 0.0 }),
-                Vector3::zeros(),
-            )
-        } else {
-            let c = Vector3::new(
-                d.mxi_inv_cxi_xid[0],
-                d.mxi_inv_cxi_xid[1],
-                d.mxi_inv_cxi_xid[2],
-            );
-            (SMatrix::<f64, 3, 6>::from_fn(|i, j| d.mxi_inv[(i, j)]), c)
-        };
-        let st = BarrierState {
-            rho,
-            v,
-            w,
-            c,
-            phi_v,
-            kd,
-        };
-        let m = self.obstacles.len();
-        rec.obstacles = m;
-        for (i, o) in self.obstacles.iter().enumerate() {
-            let row = match o {
-                Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, form, &st),
-            };
-            self.rows_a[i] = row.a;
-            self.rows_b[i] = row.b;
-            rec.h[i] = row.h;
-            rec.distance[i] = row.distance;
-            rec.margin[i] = row.margin;
-            rec.a_cbf[i] = row.a;
-            rec.b_cbf[i] = row.b;
-            if row.at_boundary {
-                rec.flags.insert(StepFlag::AtBoundary);
-            }
-            if row.h < 0.0 {
-                rec.flags.insert(StepFlag::Unsafe);
-            }
-        }
-        if self.unsafe_since_start && rec.flags.contains(StepFlag::Unsafe) {
-            rec.flags.insert(StepFlag::StartedUnsafe);
-        } else {
-            self.unsafe_since_start = false;
-        }
-        // 5. The QP (47): min ½‖u − k^d‖² s.t. A u ≤ b.
-        let clock = std::time::Instant::now();
-        let sol = self
-            .qp
-            .solve_warm(&kd, &self.rows_a[..m], &self.rows_b[..m]);
-        self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
-        let kkt = sol
-            .residuals
-            .stationarity
-            .max(sol.residuals.primal)
-            .max(sol.residuals.complementarity);
-        rec.qp = QpRecord {
-            status: sol.status,
-            rows: m,
-            active: sol.active.as_slice().len(),
-            iterations: sol.iterations,
-            kkt,
-        };
-        for &i in sol.active.as_slice() {
-            if i < MAX_OBSTACLES {
-                rec.row_active[i] = true;
-            }
-        }
-        let u = match sol.status {
-            QpStatus::Solved => sol.u,
-            QpStatus::Infeasible => {
-                // Enforce the most critical constraint alone (its row is never infeasible: a
-                // sphere's row is non-zero away from the centre).
-                rec.flags.insert(StepFlag::QpInfeasible);
-                let worst = (0..m)
-                    .min_by(|&a, &b| rec.h[a].total_cmp(&rec.h[b]))
-                    .unwrap_or(0);
-                let (a, b) = (self.rows_a[worst], self.rows_b[worst]);
-                let viol = a.dot(&kd) - b;
-                let an = a.norm_squared();
-                if viol > 0.0 && an > 0.0 {
-                    rec.row_active[worst] = true;
-                    kd - a * (viol / an)
-                } else {
-                    kd
-                }
-            }
-            QpStatus::InvalidInput | QpStatus::MaxIterations => {
-                return self.fault(input, FaultReason::Qp, rec)
-            }
-        };
-        let du = u - kd;
-        let constrained = du.iter().any(|x| *x != 0.0);
-        // 6.–7. Compliance variation and tank.
-        let b = self.book(&du, &dxi, &xid, &mut rec.flags);
-        self.tank.commit(&b.update);
-        self.k_prime_prev = b.k_prime;
-        let (dk, dd) = (b.k_prime - self.k, b.d_prime - self.d);
-        rec.decomposition_residual = (dk * dxi - dd * xid - du).norm();
-        let mxi = self.data.mxi;
-        rec.lyapunov_v = lyapunov(&xid, &dxi, &mxi, &self.k, b.alpha);
-        rec.lyapunov_h = lyapunov(&xid, &dxi, &mxi, &b.k_prime, b.alpha);
-        // 8. Output: F = u* − F̂_ext + G_ξ (16), τ = Jᵀ F.
-        let f = u - fext_hat + self.data.gxi;
-        let tau = self.data.jacobian.tr_mul(&f);
-        let g = self.data.gravity;
-        rec.status = if constrained {
-            StepStatus::Constrained
-        } else {
-            StepStatus::Nominal
-        };
-        rec.rho = rho;
-        rec.xid = xid;
-        rec.dxi = dxi;
-        rec.fext_hat = fext_hat;
-        rec.kd = kd;
-        rec.u = u;
-        rec.du = du;
-        rec.k_prime = b.k_prime;
-        rec.d_prime = b.d_prime;
-        rec.stiffness_share = b.share;
-        rec.tank_energy = self.tank.energy();
-        rec.tank_phi = b.update.phi;
-        rec.tank_sigma = b.update.sigma;
-        rec.p_d = b.update.p_d;
-        rec.p_k = b.update.p_k;
-        rec.alpha = b.alpha;
-        rec.alpha_bound = b.alpha_bound;
-        if !tau.iter().all(|x| x.is_finite()) {
-            return self.fault(input, FaultReason::NonFiniteTorque, rec);
-        }
-        self.finish(input, tau, tau - g, rec)
     }
 }

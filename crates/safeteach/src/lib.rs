@@ -19,13 +19,12 @@ pub mod pose_error;
 pub mod qp;
 pub mod settings;
 pub mod status;
+pub mod step_io;
 pub mod tank;
 pub mod variation;
 
-pub use controller::{
-    Command, Controller, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming,
-    MAX_OBSTACLES, QP_CAPACITY,
-};
+pub use controller::{Controller, MAX_OBSTACLES, QP_CAPACITY};
 pub use error::{ControllerError, UnknownName};
 pub use settings::{DynamicsForm, Obstacle, Settings, Sphere, TankSettings};
 pub use status::{FaultReason, StepFlag, StepFlags, StepStatus};
+pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};

@@ -6,7 +6,8 @@
 mod common;
 use common::*;
 use nalgebra::{Matrix3, SMatrix, Vector3};
-use safeteach::barrier::sphere::{barrier_derivative, barrier_value, BarrierState};
+use safeteach::barrier::sphere::{barrier_derivative, barrier_value};
+use safeteach::barrier::BarrierState;
 use safeteach::*;
 use safeteach_dynamics::*;
 

@@ -1,7 +1,11 @@
 //! Safety control barrier functions, one file per obstacle shape. Each turns the current state
-//! into one row `a u ≤ b` of the QP (42) and reports the barrier value `h`.
+//! into one row `a u ≤ b` of the QP (42) and reports the barrier value `h`; `form.rs` holds the
+//! prediction of the tool acceleration that each dynamics form makes for the rows.
 
+pub mod form;
 pub mod sphere;
+
+pub use form::BarrierState;
 
 use safeteach_dynamics::Vec6;
 

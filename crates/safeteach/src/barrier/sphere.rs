@@ -5,18 +5,16 @@
 //! `ḣ = a_br v_rel / √(2 a_br s) + (‖v‖² − v_rel²) / d + n̂ᵀ v̇` (40), and the condition
 //! `ḣ ≥ −γ h^Z` (41), multiplied by `d`, is the row `a u ≤ b` of (42)–(44).
 //!
-//! The prediction of `v̇` from `u` is the dynamics form:
-//! - exact: `v̇ = W u − c` with `W = (M_ξ⁻¹)[0:3, 0:6]`, `c = (M_ξ⁻¹ C_ξ ξ̇)[0:3]`;
-//! - paper: `v̇ = Γ f − Φ v` with `Γ = (M_ξ⁻¹)[0:3,0:3]` (36), `Φ = (M_ξ⁻¹ C_ξ)[0:3,0:3]` (35).
+//! The prediction of `v̇` from `u` is the dynamics form's, see [`super::form`].
 //!
 //! At and inside the boundary (`s ≤ 0`, where (40) is 0/0 or undefined) the barrier is extended
 //! by `h = sign(s) √(2 a_br |s|) + v_rel`, continuous and increasing in `s`, whose derivative has
 //! the same form with `|s|`; `|s|` is floored at [`S_FLOOR`] so the row stays finite. Inside,
 //! `h < 0` and the row demands `ḣ ≥ γ |h|^Z > 0`: it pushes the state back to the safe set.
 
-use super::BarrierRow;
+use super::{BarrierRow, BarrierState};
 use crate::settings::{DynamicsForm, Sphere};
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use safeteach_dynamics::Vec6;
 
 /// Floor of `|‖Δρ‖ − D_s|` in the derivative of the square root (m): keeps the row finite on the
@@ -25,23 +23,6 @@ pub const S_FLOOR: f64 = 1e-6;
 /// Floor of `‖Δρ‖` (m): the direction `n̂` is undefined at the centre; below this the direction
 /// `+z` is used.
 pub const D_FLOOR: f64 = 1e-9;
-
-/// State of the tool and its predicted dynamics for the barrier.
-#[derive(Clone, Copy, Debug)]
-pub struct BarrierState {
-    /// Tool position `ρ` (m).
-    pub rho: Vector3<f64>,
-    /// Tool linear velocity `v` (m/s).
-    pub v: Vector3<f64>,
-    /// `(M_ξ⁻¹)[0:3, 0:6]` (m/s² per N or Nm).
-    pub w: SMatrix<f64, 3, 6>,
-    /// Exact bias `c = (M_ξ⁻¹ C_ξ ξ̇)[0:3]` (m/s²).
-    pub c: Vector3<f64>,
-    /// Paper bias `Φ v = (M_ξ⁻¹ C_ξ)[0:3,0:3] v` (m/s²); only used by the paper form.
-    pub phi_v: Vector3<f64>,
-    /// Nominal control `k^d` (22); its moments enter `b` in the exact form.
-    pub kd: Vec6,
-}
 
 /// The barrier's geometry: `h` and the parts of `ḣ` that do not depend on `u`.
 #[derive(Clone, Copy, Debug)]
@@ -85,14 +66,7 @@ pub fn barrier_derivative(
     u: &Vec6,
 ) -> f64 {
     let g = geometry(sphere, a_br, &st.rho, &st.v);
-    let vdot = match form {
-        DynamicsForm::Exact | DynamicsForm::Exact6 | DynamicsForm::Kinematic => st.w * u - st.c,
-        DynamicsForm::Paper => {
-            let gamma: Matrix3<f64> = st.w.fixed_view::<3, 3>(0, 0).into();
-            gamma * u.fixed_rows::<3>(0) - st.phi_v
-        }
-    };
-    g.drift + g.n.dot(&vdot)
+    g.drift + g.n.dot(&st.vdot(form, u))
 }
 
 /// The QP row (42)–(44) for one sphere in the given dynamics form, with `κ(h) = γ h^Z`.
@@ -101,8 +75,8 @@ pub fn barrier_derivative(
 /// `b = a_br Δρᵀv / √(2 a_br s) + ‖v‖² − (Δρᵀv)²/‖Δρ‖² + ‖Δρ‖ γ h^Z − Δρᵀ c + Δρᵀ W_m k^d_m`.
 /// Exact6: `a = −Δρᵀ W` on all six columns, `b` without the moment term.
 /// Paper: `a = −Δρᵀ Γ [I₃, 0₃]` (43), `b` of (44) with `Φ v`.
-/// Kinematic: as exact, with the point-mass `W = [I₃/m_k, 0]`, `c = 0` that the caller puts in
-/// the state.
+/// Kinematic: as exact, with the point-mass `W = [I₃/m_k, 0]`, `c = 0` of its
+/// [`BarrierState`].
 pub fn sphere_row(
     sphere: &Sphere,
     a_br: f64,
@@ -142,6 +116,7 @@ pub fn sphere_row(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::SMatrix;
 
     fn state() -> BarrierState {
         let mut w = SMatrix::<f64, 3, 6>::zeros();
