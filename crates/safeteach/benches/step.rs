@@ -9,10 +9,10 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach::barrier::sphere::sphere_row;
 use safeteach::barrier::BarrierState;
-use safeteach::lyapunov::choose_alpha;
+use safeteach::internal::{
+    choose_alpha, dissipated_power, stiffness_power, stiffness_variation, Tank,
+};
 use safeteach::qp::QpWorkspace;
-use safeteach::tank::{dissipated_power, stiffness_power, Tank};
-use safeteach::variation::stiffness_variation;
 use safeteach::*;
 use safeteach_dynamics::*;
 use std::hint::black_box;

@@ -9,22 +9,45 @@
 //!
 //! [`Controller::step`] is the 1 ms step: it allocates nothing, never panics and never returns
 //! a non-finite torque; it reports through [`StepStatus`] and [`StepFlags`].
+//!
+//! # API
+//!
+//! - [`Controller`] with its [`Settings`] (and [`DynamicsForm`], [`TankSettings`]) and
+//!   [`Obstacle`]s: [`Controller::new`] validates, [`Controller::step`] runs one period.
+//! - A step takes a [`StepInput`] ([`ExternalEstimate`], [`Reference`]) and gives a
+//!   [`Command`]: the torques, the [`StepRecord`] of everything it computed (with
+//!   [`StepStatus`], [`FaultReason`], [`StepFlags`] of [`StepFlag`]s, [`QpRecord`]) and the
+//!   [`StepTiming`] beside it.
+//! - [`qp`]: the allocation-free projection QP of the filter, a component of its own.
+//! - [`barrier`]: the barrier functions (value `h`, its derivative, the QP row), e.g. to
+//!   recompute `h` from a measured state.
+//!
+//! `examples/control_loop.rs` embeds the controller in a 1 kHz loop.
 
 pub mod barrier;
-pub mod controller;
-pub mod eig;
+mod controller;
+mod eig;
 mod error;
-pub mod lyapunov;
-pub mod pose_error;
+mod lyapunov;
+mod pose_error;
 pub mod qp;
-pub mod settings;
-pub mod status;
-pub mod step_io;
-pub mod tank;
-pub mod variation;
+mod settings;
+mod status;
+mod step_io;
+mod tank;
+mod variation;
 
 pub use controller::{Controller, MAX_OBSTACLES, QP_CAPACITY};
 pub use error::{ControllerError, UnknownName};
 pub use settings::{DynamicsForm, Obstacle, Settings, Sphere, TankSettings};
-pub use status::{FaultReason, StepFlag, StepFlags, StepStatus};
+pub use status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};
+
+/// The stages of the compliance variation, reachable for the stage benchmark
+/// (`benches/step.rs`, `stage/variation`) only. Not API: they may change with the controller.
+#[doc(hidden)]
+pub mod internal {
+    pub use crate::lyapunov::choose_alpha;
+    pub use crate::tank::{dissipated_power, stiffness_power, Tank};
+    pub use crate::variation::stiffness_variation;
+}

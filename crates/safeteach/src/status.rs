@@ -251,7 +251,7 @@ macro_rules! named {
     ($t:ty, $kind:literal) => {
         impl ::std::fmt::Display for $t {
             fn fmt(&self, f: &mut ::std::fmt::Formatter<'_>) -> ::std::fmt::Result {
-                f.write_str(self.as_str())
+                f.pad(self.as_str())
             }
         }
         impl ::std::str::FromStr for $t {

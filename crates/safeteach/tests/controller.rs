@@ -4,7 +4,6 @@
 mod common;
 use common::*;
 use nalgebra::{UnitQuaternion, Vector3};
-use safeteach::variation::is_positive_definite;
 use safeteach::*;
 use safeteach_dynamics::*;
 
@@ -190,7 +189,7 @@ fn compliance_variation_solves_51_and_stays_positive_definite() {
                             "ΔD not ⪰ 0"
                         );
                     }
-                    assert!(is_positive_definite(&r.k_prime) && is_positive_definite(&r.d_prime));
+                    assert!(positive_definite(&r.k_prime) && positive_definite(&r.d_prime));
                 } else if r.status == StepStatus::Nominal {
                     inactive += 1;
                     assert_eq!(r.k_prime, k, "K' ≠ K while inactive at t = {}", r.time);

@@ -2,7 +2,7 @@
 //! into one row `a u ≤ b` of the QP (42) and reports the barrier value `h`; `form.rs` holds the
 //! prediction of the tool acceleration that each dynamics form makes for the rows.
 
-pub mod form;
+mod form;
 pub mod sphere;
 
 pub use form::BarrierState;

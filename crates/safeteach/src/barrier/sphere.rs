@@ -5,7 +5,7 @@
 //! `ḣ = a_br v_rel / √(2 a_br s) + (‖v‖² − v_rel²) / d + n̂ᵀ v̇` (40), and the condition
 //! `ḣ ≥ −γ h^Z` (41), multiplied by `d`, is the row `a u ≤ b` of (42)–(44).
 //!
-//! The prediction of `v̇` from `u` is the dynamics form's, see [`super::form`].
+//! The prediction of `v̇` from `u` is the dynamics form's, see [`BarrierState`].
 //!
 //! At and inside the boundary (`s ≤ 0`, where (40) is 0/0 or undefined) the barrier is extended
 //! by `h = sign(s) √(2 a_br |s|) + v_rel`, continuous and increasing in `s`, whose derivative has

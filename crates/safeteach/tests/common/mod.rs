@@ -76,6 +76,12 @@ pub fn rk4(
     }
 }
 
+/// Whether a symmetric matrix is positive definite, by nalgebra's Cholesky factorisation (a
+/// route independent of the controller's own test).
+pub fn positive_definite(m: &Mat6) -> bool {
+    m.cholesky().is_some()
+}
+
 /// A tiny deterministic generator for test inputs (SplitMix64 → uniform in [-1, 1)).
 pub struct Gen(pub u64);
 impl Gen {
