@@ -1,11 +1,11 @@
 //! ḣ of (40), as each dynamics form predicts it, against a central difference of h (31) along
 //! short trajectories integrated with the model's own forward dynamics under the same u.
-//! The exact forms must match to integration tolerance; the paper form's error is measured and
-//! printed (`--nocapture`), not hidden.
+//! The exact forms must match to integration tolerance; the paper and kinematic forms' errors
+//! are measured and printed (`--nocapture`), not hidden.
 
 mod common;
 use common::*;
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use nalgebra::Vector3;
 use safeteach::barrier::sphere::{barrier_derivative, barrier_value};
 use safeteach::barrier::BarrierState;
 use safeteach::*;
@@ -29,7 +29,7 @@ fn hdot_prediction_matches_the_trajectory() {
     let m = model();
     let mut d = Data::new(&m);
     let mut g = Gen(42);
-    let mut worst = [0.0f64; 3];
+    let mut worst = [0.0f64; DynamicsForm::ALL.len()];
     let mut scale_seen = 0.0f64;
     for trial in 0..200 {
         let q = q0() + g.vec6(0.4);
@@ -38,30 +38,17 @@ fn hdot_prediction_matches_the_trajectory() {
         if d.jacobian_condition > 200.0 {
             continue;
         }
-        let (rho, v) = (
-            d.o_t_ee.translation.vector,
-            Vector3::new(d.tool_velocity[0], d.tool_velocity[1], d.tool_velocity[2]),
-        );
+        let rho = d.o_t_ee.translation.vector;
         // An obstacle 0.08–0.2 m away in a random direction.
         let dir = Vector3::new(g.next(), g.next(), g.next()).normalize();
         let sphere = Sphere {
             center: (rho + dir * (0.08 + 0.12 * (g.next() + 1.0) / 2.0)).into(),
             safety_distance: 0.05,
         };
-        let prod = d.mxi_inv * d.cxi;
-        let phi: Matrix3<f64> = prod.fixed_view::<3, 3>(0, 0).into();
-        let st = BarrierState {
-            rho,
-            v,
-            w: SMatrix::<f64, 3, 6>::from_fn(|i, j| d.mxi_inv[(i, j)]),
-            c: Vector3::new(
-                d.mxi_inv_cxi_xid[0],
-                d.mxi_inv_cxi_xid[1],
-                d.mxi_inv_cxi_xid[2],
-            ),
-            phi_v: phi * v,
-            kd: Vec6::zeros(),
-        };
+        // The prediction each form's rows are built on, at this state (before `d` is reused
+        // for the trajectories).
+        let states = DynamicsForm::ALL
+            .map(|f| BarrierState::new(f, Settings::default().kinematic_mass, &d, Vec6::zeros()));
         // A control u (forces up to 30 N, moments up to 2 Nm), applied as τ = Jᵀ(u + G_ξ).
         let mut u = g.vec6(30.0);
         for i in 3..6 {
@@ -83,18 +70,13 @@ fn hdot_prediction_matches_the_trajectory() {
         };
         let (f1, f2) = (central(1e-4, &mut d), central(5e-5, &mut d));
         let fd = (4.0 * f2 - f1) / 3.0;
-        for (k, form) in [
-            DynamicsForm::Exact,
-            DynamicsForm::Exact6,
-            DynamicsForm::Paper,
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            let pred = barrier_derivative(&sphere, 10.0, form, &st, &u);
+        for (k, form) in DynamicsForm::ALL.into_iter().enumerate() {
+            let pred = barrier_derivative(&sphere, 10.0, form, &states[k], &u);
             let err = (pred - fd).abs() / fd.abs().max(1.0);
             worst[k] = worst[k].max(err);
-            if form != DynamicsForm::Paper {
+            // Only the exact forms predict the true ḣ; the paper and kinematic forms are
+            // approximations by design (checked below to be measurably off).
+            if matches!(form, DynamicsForm::Exact | DynamicsForm::Exact6) {
                 assert!(
                     err < 1e-7,
                     "trial {trial} {form:?}: predicted ḣ {pred}, trajectory {fd}"
@@ -103,12 +85,16 @@ fn hdot_prediction_matches_the_trajectory() {
         }
         scale_seen = scale_seen.max(fd.abs());
     }
-    println!("max relative error of ḣ: exact {:.2e}, exact6 {:.2e}, paper {:.2e} (|ḣ| up to {scale_seen:.2})", worst[0], worst[1], worst[2]);
-    // The paper form drops the coupling of moments and angular velocity into v̇ (FACTS §3):
-    // its error is not round-off. This assertion documents that it is measurably wrong.
-    assert!(
-        worst[2] > 1e-3,
-        "the paper form unexpectedly matched: {:.2e}",
-        worst[2]
+    let names = DynamicsForm::ALL.map(|f| format!("{f} {:.2e}", worst[f as usize]));
+    println!(
+        "max relative error of ḣ: {} (|ḣ| up to {scale_seen:.2})",
+        names.join(", ")
     );
+    // The paper form drops the coupling of moments and angular velocity into v̇, the kinematic
+    // form all of the robot's dynamics: their errors are not round-off. These assertions
+    // document that they are measurably wrong.
+    for form in [DynamicsForm::Paper, DynamicsForm::Kinematic] {
+        let w = worst[form as usize];
+        assert!(w > 1e-3, "the {form} form unexpectedly matched: {w:.2e}");
+    }
 }

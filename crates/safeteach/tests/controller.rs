@@ -7,35 +7,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 use safeteach::*;
 use safeteach_dynamics::*;
 
-/// Runs `steps` control periods of a closed loop where an external force `push(t, ρ)` acts on
-/// the tool, calling `check` on every record.
-fn closed_loop(
-    ctrl: &mut Controller<6>,
-    steps: usize,
-    reference: impl Fn(f64) -> Reference,
-    push: impl Fn(f64, &Vector3<f64>) -> Vector3<f64>,
-    mut check: impl FnMut(&StepRecord, &Controller<6>),
-) {
-    let m = ctrl.model().clone();
-    let mut d = Data::new(&m);
-    let (mut q, mut qd) = (q0(), JointVec::<6>::zeros());
-    let dt = ctrl.settings().dt;
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        forward_kinematics_velocity(&m, &mut d, &q, &qd);
-        tool_jacobian(&m, &mut d);
-        let f = push(t, &d.o_t_ee.translation.vector);
-        let tau_ext = d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0));
-        let cmd = ctrl.step(&StepInput {
-            time: t,
-            q,
-            qd,
-            external: ExternalEstimate::JointTorque(tau_ext),
-            reference: reference(t),
-        });
-        check(&cmd.record, ctrl);
-        rk4(&m, &mut d, &mut q, &mut qd, &(cmd.tau + tau_ext), dt, 4);
-    }
+/// A push that depends on the time and the tool position only.
+fn push_only(
+    f: impl Fn(f64, &Vector3<f64>) -> Vector3<f64>,
+) -> impl FnMut(f64, &Vector3<f64>, &Vector3<f64>) -> Vector3<f64> {
+    move |t, rho, _| f(t, rho)
 }
 
 /// Pushes of random direction, size and timing toward and past the egg.
@@ -66,12 +42,6 @@ fn random_push(seed: u64, center: Vector3<f64>) -> impl Fn(f64, &Vector3<f64>) -
     }
 }
 
-fn egg_center(o: &Obstacle) -> Vector3<f64> {
-    match o {
-        Obstacle::Sphere(s) => Vector3::from(s.center),
-    }
-}
-
 #[test]
 fn tank_never_below_delta_and_switches_as_specified() {
     for (seed, tank) in [
@@ -95,10 +65,13 @@ fn tank_never_below_delta_and_switches_as_specified() {
         let (mut active, mut draws) = (0, 0);
         closed_loop(
             &mut ctrl,
+            q0(),
             4000,
             |_| hold_start(),
-            random_push(seed, egg_center(&egg)),
-            |r, _| {
+            push_only(random_push(seed, center(&egg))),
+            |_, _| {},
+            |_, cmd, _| {
+                let r = &cmd.record;
                 assert!(
                     r.tank_energy >= tank.lower_bound,
                     "T = {} < δ at t = {}",
@@ -148,11 +121,7 @@ fn compliance_variation_solves_51_and_stays_positive_definite() {
     let egg = egg([0.0, 0.12, 0.0]);
     let k = Mat6::from_diagonal(&Vec6::from(Settings::default().stiffness));
     let dmp = Mat6::from_diagonal(&Vec6::from(Settings::default().damping));
-    for form in [
-        DynamicsForm::Exact,
-        DynamicsForm::Exact6,
-        DynamicsForm::Paper,
-    ] {
+    for form in DynamicsForm::ALL {
         let mut ctrl = Controller::new(
             model(),
             Settings {
@@ -165,10 +134,13 @@ fn compliance_variation_solves_51_and_stays_positive_definite() {
         let (mut active, mut inactive, mut failed) = (0, 0, 0);
         closed_loop(
             &mut ctrl,
+            q0(),
             3000,
             |_| hold_start(),
-            random_push(7, egg_center(&egg)),
-            |r, _| {
+            push_only(random_push(7, center(&egg))),
+            |_, _| {},
+            |_, cmd, _| {
+                let r = &cmd.record;
                 if r.active() {
                     active += 1;
                     if r.flags.contains(StepFlag::DecompositionFailed) {
@@ -224,10 +196,13 @@ fn lyapunov_decreases_without_obstacle_and_external_force() {
     let mut last_v = 0.0;
     closed_loop(
         &mut ctrl,
+        q0(),
         3000,
         |_| reference,
-        |_, _| Vector3::zeros(),
-        |rec, c| {
+        |_, _, _| Vector3::zeros(),
+        |_, _| {},
+        |_, cmd, c| {
+            let rec = &cmd.record;
             let d = c.data();
             let ev = |mm: &Mat6| mm.symmetric_eigenvalues();
             let (ek, ed, em) = (ev(&rec.k_prime), ev(&rec.d_prime), ev(&d.mxi));

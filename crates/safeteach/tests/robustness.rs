@@ -6,9 +6,6 @@
 //! What every step must give, whatever the input: a finite command; within the effort limits
 //! whenever the status is `Fault`; a tank never below `δ`; and the next valid input is handled
 //! normally again (`Nominal` or `Constrained`).
-//!
-//! Tests marked `#[ignore = "BUG …"]` state the behaviour we want and fail today; each names
-//! the bug it shows (see `docs/robustness.md`, "Open findings").
 
 mod common;
 use common::*;
@@ -128,55 +125,6 @@ fn check_command(ctrl: &Controller<6>, cmd: &Command<6>, what: &str) {
 
 fn is_fault(s: StepStatus) -> bool {
     matches!(s, StepStatus::Fault(_))
-}
-
-/// A closed loop on the RK4 plant of `tests/common` (the controller's own model, a perfect
-/// torque sensor): `push(t, ρ, v)` is the operator's force on the tool (N); `check` sees every
-/// command, and the plant state it was computed from.
-#[allow(clippy::too_many_arguments)]
-fn closed_loop(
-    ctrl: &mut Controller<6>,
-    q_start: JointVec<6>,
-    steps: usize,
-    mut reference: impl FnMut(f64) -> Reference,
-    mut push: impl FnMut(f64, &Vector3<f64>, &Vector3<f64>) -> Vector3<f64>,
-    mut glitch: impl FnMut(usize, &mut StepInput<6>),
-    mut check: impl FnMut(usize, &Command<6>, &Controller<6>),
-) -> (JointVec<6>, JointVec<6>) {
-    let m = ctrl.model().clone();
-    let mut d = Data::new(&m);
-    let (mut q, mut qd) = (q_start, JointVec::<6>::zeros());
-    for k in 0..steps {
-        let t = k as f64 * DT;
-        forward_kinematics_velocity(&m, &mut d, &q, &qd);
-        tool_jacobian(&m, &mut d);
-        let rho = d.o_t_ee.translation.vector;
-        let v = (d.jacobian * qd).fixed_rows::<3>(0).into_owned();
-        let f = push(t, &rho, &v);
-        let tau_ext = d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0));
-        let mut input = StepInput {
-            time: t,
-            q,
-            qd,
-            external: ExternalEstimate::JointTorque(tau_ext),
-            reference: reference(t),
-        };
-        glitch(k, &mut input);
-        let cmd = ctrl.step(&input);
-        check(k, &cmd, ctrl);
-        rk4(&m, &mut d, &mut q, &mut qd, &(cmd.tau + tau_ext), DT, 4);
-        assert!(
-            q.iter().chain(qd.iter()).all(|x| x.is_finite()),
-            "plant diverged at t = {t}"
-        );
-    }
-    (q, qd)
-}
-
-fn center(o: &Obstacle) -> Vector3<f64> {
-    match o {
-        Obstacle::Sphere(s) => Vector3::from(s.center),
-    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -632,7 +580,13 @@ fn run_started_inside(
 fn started_inside_with_the_reference_inside_is_pushed_out_at_the_barrier_rate() {
     let s = Settings::default();
     assert_eq!((s.z, s.gamma), (3, 1.0));
-    for form in [DynamicsForm::Exact, DynamicsForm::Paper] {
+    // Exact6 is left out: it corrects the moments too, and the rotation that adds lets the tool
+    // leave (h ≥ 0 after about 2.6 s), so the asymptotic approach asserted here is that of the
+    // forms that correct the force only.
+    for form in DynamicsForm::ALL
+        .into_iter()
+        .filter(|f| *f != DynamicsForm::Exact6)
+    {
         let steps = 3000;
         let run = run_started_inside(form, |_| hold_start(), steps);
         let h0 = run.h[0];
@@ -688,7 +642,7 @@ fn started_inside_with_the_reference_outside_exits_and_stays_out() {
         orientation: r0,
         twist: Vec6::zeros(),
     };
-    for form in [DynamicsForm::Exact, DynamicsForm::Paper] {
+    for form in DynamicsForm::ALL {
         let run = run_started_inside(form, |_| outside, 2000);
         let crossed = run.crossed.expect("h never reached 0");
         assert!(crossed < 1000, "{form:?}: h ≥ 0 only at step {crossed}");
@@ -1229,34 +1183,16 @@ fn invalid_control_periods_are_rejected() {
     }
 }
 
-/// BUG (open, see docs/robustness.md): `validate()` accepts any `dt > 0`, also a subnormal one
-/// (5e-324), with which `P_K = ½ Δξᵀ ΔK' Δξ / dt` overflows to ∞ and the tank becomes +∞ within
-/// two steps. What we want: such a `dt` rejected, or the tank finite.
+/// A subnormal `dt` (5e-324), with which `P_K = ½ Δξᵀ ΔK' Δξ / dt` would overflow and the tank
+/// become +∞ within two steps, is rejected by `validate()` (control periods below 1 µs are), the
+/// error naming `dt` and the value; so the controller is never built with it.
 #[test]
 fn a_subnormal_control_period_is_rejected_or_harmless() {
     let s = Settings {
         dt: 5e-324,
         ..Settings::default()
     };
-    if s.validate().is_err() {
-        return;
-    }
-    let mut ctrl = Controller::new(model(), s, &[egg([0.0, 0.06, 0.0])]).unwrap();
-    let mut g = Gen(5);
-    let mut r = hold_start();
-    r.position.y -= 0.02;
-    for k in 0..10 {
-        let c = ctrl.step(&StepInput {
-            time: k as f64 * 5e-324,
-            q: q0() + g.vec6(0.05),
-            qd: g.vec6(0.3),
-            external: ExternalEstimate::Wrench(Vec6::new(0.0, 60.0, 0.0, 0.0, 0.0, 0.0)),
-            reference: r,
-        });
-        assert!(
-            c.record.tank_energy.is_finite(),
-            "T = {} at step {k}",
-            c.record.tank_energy
-        );
-    }
+    let e = s.validate().expect_err("a subnormal dt").to_string();
+    assert!(e.contains("dt") && e.contains("5e-324"), "{e}");
+    assert!(Controller::new(model(), s, &[]).is_err());
 }

@@ -29,11 +29,7 @@ fn the_step_allocates_nothing() {
         std::hint::black_box(vec![1u8; 8]);
     });
     assert_eq!(probe.count_total, 1, "counting allocator not installed");
-    for form in [
-        DynamicsForm::Exact,
-        DynamicsForm::Exact6,
-        DynamicsForm::Paper,
-    ] {
+    for form in DynamicsForm::ALL {
         let settings = Settings {
             form,
             tank: TankSettings {

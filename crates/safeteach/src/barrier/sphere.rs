@@ -143,11 +143,7 @@ mod tests {
             safety_distance: 0.05,
         };
         let st = state();
-        for form in [
-            DynamicsForm::Exact,
-            DynamicsForm::Exact6,
-            DynamicsForm::Paper,
-        ] {
+        for form in DynamicsForm::ALL {
             let row = sphere_row(&sphere, 10.0, 1.0, 3, form, &st);
             for k in 0..20 {
                 let mut u = Vec6::from_fn(|i, _| ((i * 7 + k * 13) % 11) as f64 - 5.0);

@@ -82,6 +82,58 @@ pub fn positive_definite(m: &Mat6) -> bool {
     m.cholesky().is_some()
 }
 
+/// A closed loop on the RK4 plant [`rk4`] (the controller's own model, a perfect torque sensor)
+/// from `q_start` at rest, `steps` control periods of the controller's `dt`: `push(t, ρ, v)` is the operator's force on the tool (N); `check` sees every
+/// command, and the plant state it was computed from; `glitch` may alter step `k`'s input.
+/// Returns the final plant state.
+#[allow(clippy::too_many_arguments)]
+pub fn closed_loop(
+    ctrl: &mut Controller<6>,
+    q_start: JointVec<6>,
+    steps: usize,
+    mut reference: impl FnMut(f64) -> Reference,
+    mut push: impl FnMut(f64, &Vector3<f64>, &Vector3<f64>) -> Vector3<f64>,
+    mut glitch: impl FnMut(usize, &mut StepInput<6>),
+    mut check: impl FnMut(usize, &Command<6>, &Controller<6>),
+) -> (JointVec<6>, JointVec<6>) {
+    let m = ctrl.model().clone();
+    let mut d = Data::new(&m);
+    let (mut q, mut qd) = (q_start, JointVec::<6>::zeros());
+    let dt = ctrl.settings().dt;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        forward_kinematics_velocity(&m, &mut d, &q, &qd);
+        tool_jacobian(&m, &mut d);
+        let rho = d.o_t_ee.translation.vector;
+        let v = (d.jacobian * qd).fixed_rows::<3>(0).into_owned();
+        let f = push(t, &rho, &v);
+        let tau_ext = d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0));
+        let mut input = StepInput {
+            time: t,
+            q,
+            qd,
+            external: ExternalEstimate::JointTorque(tau_ext),
+            reference: reference(t),
+        };
+        glitch(k, &mut input);
+        let cmd = ctrl.step(&input);
+        check(k, &cmd, ctrl);
+        rk4(&m, &mut d, &mut q, &mut qd, &(cmd.tau + tau_ext), dt, 4);
+        assert!(
+            q.iter().chain(qd.iter()).all(|x| x.is_finite()),
+            "plant diverged at t = {t}"
+        );
+    }
+    (q, qd)
+}
+
+/// The centre of an obstacle (m).
+pub fn center(o: &Obstacle) -> Vector3<f64> {
+    match o {
+        Obstacle::Sphere(s) => Vector3::from(s.center),
+    }
+}
+
 /// A tiny deterministic generator for test inputs (SplitMix64 → uniform in [-1, 1)).
 pub struct Gen(pub u64);
 impl Gen {
