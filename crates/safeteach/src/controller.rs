@@ -188,6 +188,8 @@ impl<const N: usize> Controller<N> {
         &self.data
     }
 
+    /// Whether every number of the input is finite and the reference orientation a unit
+    /// quaternion.
     fn input_finite(input: &StepInput<N>) -> bool {
         let ext = match &input.external {
             ExternalEstimate::JointTorque(t) => t.iter().all(|x| x.is_finite()),

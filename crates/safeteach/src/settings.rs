@@ -78,7 +78,7 @@ impl Default for TankSettings {
     }
 }
 
-/// Settings of [`crate::Controller`]. Defaults are the paper's values (FACTS §1).
+/// Settings of [`crate::Controller`]. Defaults are the paper's values (Sec. IV-B).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Settings {

@@ -2,7 +2,7 @@
 //! `Δu = ΔK Δξ − ΔD ξ̇` with `K' = K + ΔK` symmetric positive definite and `D' = D + ΔD`,
 //! `ΔD ⪰ 0`.
 //!
-//! (51) does not determine `ΔK` (FACTS §3); we take (see `docs/math.md`):
+//! (51) alone does not determine `ΔK`; we take (see `docs/math.md`):
 //! - the minimum-Frobenius-norm symmetric `ΔK` with `ΔK x = y`:
 //!   `ΔK = (y xᵀ + x yᵀ)/‖x‖² − (xᵀy) x xᵀ/‖x‖⁴`, if `K + ΔK ≻ 0`;
 //! - otherwise, when `xᵀy > 0` (the correction stiffens), the positive-semidefinite secant
