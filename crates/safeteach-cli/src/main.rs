@@ -14,6 +14,7 @@ mod common;
 mod dynamics;
 mod simulate;
 mod sweep;
+mod sweep_merge;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

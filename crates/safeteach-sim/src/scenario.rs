@@ -17,6 +17,9 @@ use std::path::Path;
 /// The built-in default scenario: the paper's egg experiment.
 pub const EGG_TOML: &str = include_str!("../../../scenarios/egg.toml");
 
+/// How the built-in egg experiment ([`EGG_TOML`]) is named in errors and outputs.
+pub const EGG_SOURCE: &str = "scenarios/egg.toml (built-in)";
+
 /// What can be wrong with a scenario.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -391,17 +394,21 @@ fn check_array_lengths(
 impl Scenario {
     /// The built-in egg experiment.
     pub fn egg() -> Result<Self, ScenarioError> {
-        Self::from_str(EGG_TOML, "scenarios/egg.toml (built-in)", None)
+        Self::from_str(EGG_TOML, EGG_SOURCE, None)
     }
 
     /// Reads a scenario file.
     pub fn from_path(path: &Path) -> Result<Self, ScenarioError> {
-        let file = path.display().to_string();
-        let text = read_bounded(path, MAX_FILE_BYTES).map_err(|reason| ScenarioError::Io {
-            file: file.clone(),
+        let text = Self::read_text(path)?;
+        Self::from_str(&text, &path.display().to_string(), path.parent())
+    }
+
+    /// The text of a scenario file (at most [`MAX_FILE_BYTES`]).
+    pub fn read_text(path: &Path) -> Result<String, ScenarioError> {
+        read_bounded(path, MAX_FILE_BYTES).map_err(|reason| ScenarioError::Io {
+            file: path.display().to_string(),
             reason,
-        })?;
-        Self::from_str(&text, &file, path.parent())
+        })
     }
 
     /// Parses and resolves scenario text; `base` resolves relative URDF paths.

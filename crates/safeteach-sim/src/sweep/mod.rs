@@ -27,7 +27,9 @@
 //! | `draw.rs` | seeds, and a draw as an ordinary scenario |
 //! | `measure.rs` | the ground truth of one run |
 //! | `stats.rs` | rates, bounds, quantiles, correlations per form |
-//! | `output.rs` | `runs.csv`, `sweep.json`, replay scenarios |
+//! | `runs_csv.rs` | `runs.csv`, written and read back |
+//! | `output.rs` | `sweep.json`, replay scenarios |
+//! | `shard.rs` | shards of a sweep (`--shard K/N`), their manifest, and their merge |
 //! | `plots.rs` | the margin histogram and scatter plots |
 //! | `names.rs` | names of forms and statuses as the sweep writes them |
 
@@ -36,13 +38,16 @@ pub mod keys;
 mod measure;
 mod output;
 pub mod plots;
+mod runs_csv;
+pub mod shard;
 mod spec;
 mod stats;
 mod statuses;
 
 pub use draw::{draw, draw_named, drawn_file, run_seed};
 pub use measure::{measure, RunRowCore};
-pub use output::{replay_name, write_outputs};
+pub use output::{replay_name, write_outputs, write_rows_and_replays};
+pub use runs_csv::{read_rows, RowError, FIXED_COLUMNS};
 pub use spec::{spec_of, Dist, ImpulseSpec, Scalar, SweepSpec, Vector};
 pub use stats::{clopper_pearson_upper, quantile, spearman, FormStats, CONFIDENCE, WORST_RUNS};
 pub use statuses::status_names;
@@ -50,6 +55,7 @@ pub use statuses::status_names;
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
 use rayon::prelude::*;
 use safeteach::DynamicsForm;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
@@ -96,7 +102,7 @@ impl std::ops::DerefMut for RunRow {
 }
 
 /// A draw that could not be run (its scenario is invalid, e.g. a start inside an obstacle).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InvalidDraw {
     /// Draw index.
     pub index: usize,
@@ -178,6 +184,24 @@ pub fn sweep(
     opt: &SweepOptions,
     progress: &(dyn Fn() + Sync),
 ) -> Result<SweepResult, SweepError> {
+    let d = run_draws(file, source, base, opt, 0..opt.runs, progress)?;
+    SweepResult::from_rows(file, source, opt.clone(), d.rows, d.invalid, d.wall_s, d.threads)
+}
+
+/// What running some draws of a sweep gave.
+pub(crate) struct Draws {
+    /// One row per (draw, form), ordered by draw then form.
+    pub rows: Vec<RunRow>,
+    /// The draws that could not be run, by index.
+    pub invalid: Vec<InvalidDraw>,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// Threads used.
+    pub threads: usize,
+}
+
+/// Checks the options of a sweep.
+pub(crate) fn check_options(opt: &SweepOptions) -> Result<(), SweepError> {
     if opt.forms.is_empty() {
         return Err(SweepError::Options("no dynamics form to sweep".into()));
     }
@@ -188,11 +212,24 @@ pub fn sweep(
             )));
         }
     }
+    Ok(())
+}
+
+/// Runs the draws `draws` of the sweep `opt` of `file` (see [`sweep`]); draw `i` has the seed
+/// `run_seed(opt.seed, i)` whichever draws are run.
+pub(crate) fn run_draws(
+    file: &ScenarioFile,
+    source: &str,
+    base: Option<&Path>,
+    opt: &SweepOptions,
+    draws: Range<usize>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Draws, SweepError> {
+    check_options(opt)?;
     let spec = spec_of(file, source)?;
     spec.check_applicable(file, source)?;
-    let names = spec.parameter_names(file);
     let start = Instant::now();
-    let jobs: Vec<(usize, DynamicsForm)> = (0..opt.runs)
+    let jobs: Vec<(usize, DynamicsForm)> = draws
         .flat_map(|i| opt.forms.iter().map(move |f| (i, *f)))
         .collect();
     let done = AtomicUsize::new(0);
@@ -243,15 +280,43 @@ pub fn sweep(
             }
         }
     }
-    Ok(SweepResult {
-        scenario: file.name.clone(),
-        source: source.into(),
-        options: opt.clone(),
-        spec,
-        parameter_names: names,
+    Ok(Draws {
         rows,
         invalid,
         wall_s: start.elapsed().as_secs_f64(),
         threads: rayon::current_num_threads(),
     })
+}
+
+impl SweepResult {
+    /// A sweep assembled from its rows: those of one run of all draws, or those of its shards
+    /// ([`shard::merge`]), in any order. The rows are ordered by draw, then by the order of
+    /// `options.forms`; the invalid draws by index, one entry per draw. The `[sweep]` table and
+    /// the parameter names come from `file`.
+    pub fn from_rows(
+        file: &ScenarioFile,
+        source: &str,
+        options: SweepOptions,
+        mut rows: Vec<RunRow>,
+        mut invalid: Vec<InvalidDraw>,
+        wall_s: f64,
+        threads: usize,
+    ) -> Result<Self, SweepError> {
+        let spec = spec_of(file, source)?;
+        let form_pos = |f: DynamicsForm| options.forms.iter().position(|x| *x == f);
+        rows.sort_by_key(|r| (r.index, form_pos(r.form)));
+        invalid.sort_by_key(|d| d.index);
+        invalid.dedup_by_key(|d| d.index);
+        Ok(SweepResult {
+            scenario: file.name.clone(),
+            source: source.into(),
+            parameter_names: spec.parameter_names(file),
+            spec,
+            options,
+            rows,
+            invalid,
+            wall_s,
+            threads,
+        })
+    }
 }

@@ -7,70 +7,9 @@ use super::{RunRow, SweepError, SweepResult};
 use crate::scenario::ScenarioFile;
 use crate::truth::SAFE_TOLERANCE_M;
 use serde_json::{json, Value};
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 impl SweepResult {
-    /// `runs.csv`: one row per run and form.
-    pub fn write_csv(&self, path: &Path) -> Result<(), SweepError> {
-        let werr = |e: std::io::Error| SweepError::Write {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        };
-        let f = std::fs::File::create(path).map_err(werr)?;
-        let mut w = BufWriter::new(f);
-        let mut header = vec![
-            "index",
-            "seed",
-            "form",
-            "violation",
-            "min_margin_m",
-            "min_margin_time_s",
-            "min_h",
-            "active_time_s",
-            "min_tank_energy_j",
-            "max_abs_tau_nm",
-            "max_effort_ratio",
-            "max_abs_tau_rate_nm_s",
-            "effort_limit_steps",
-            "plant_failure_step",
-            "non_finite_command",
-            "statuses",
-            "flags",
-            "wall_s",
-        ]
-        .into_iter()
-        .map(String::from)
-        .collect::<Vec<_>>();
-        header.extend(self.parameter_names.iter().cloned());
-        writeln!(w, "{}", header.join(",")).map_err(werr)?;
-        for r in &self.rows {
-            let mut cols = vec![
-                r.index.to_string(),
-                r.seed.to_string(),
-                r.form.as_str().to_string(),
-                u8::from(r.violation).to_string(),
-                num(r.min_margin),
-                num(r.min_margin_time),
-                num(r.min_h),
-                num(r.active_time),
-                num(r.min_tank_energy),
-                num(r.max_tau),
-                num(r.max_effort_ratio),
-                num(r.max_torque_rate),
-                r.effort_limit_steps.to_string(),
-                r.plant_failure.map_or(String::new(), |k| k.to_string()),
-                u8::from(r.non_finite_command).to_string(),
-                status_names(r.statuses),
-                r.flags.to_string(),
-                format!("{:.4}", r.wall_s),
-            ];
-            cols.extend(r.params.iter().map(|x| num(*x)));
-            writeln!(w, "{}", cols.join(",")).map_err(werr)?;
-        }
-        w.flush().map_err(werr)
-    }
-
     /// The content of `sweep.json`.
     pub fn summary_json(&self, command_line: &str) -> Value {
         let stats = self.stats();
@@ -139,18 +78,6 @@ impl SweepResult {
     }
 }
 
-fn num(x: f64) -> String {
-    if x.is_finite() {
-        format!("{x}")
-    } else if x.is_nan() {
-        "nan".into()
-    } else if x > 0.0 {
-        "inf".into()
-    } else {
-        "-inf".into()
-    }
-}
-
 fn fin(x: f64) -> Value {
     if x.is_finite() {
         json!(x)
@@ -164,15 +91,39 @@ pub fn replay_name(r: &RunRow) -> String {
     format!("replay/{}-seed-{}.toml", r.form.as_str(), r.seed)
 }
 
-/// Writes `runs.csv`, `sweep.json`, the scenarios of the worst runs, of the violating runs and of
-/// the runs with a fault status (at most 100 of each) under `replay/`, and the plots ([`super::plots`]) into `dir`. Returns the
-/// paths written.
+/// Writes `runs.csv`, `sweep.json`, the replay scenarios ([`write_rows_and_replays`]) and the
+/// plots ([`super::plots`]) into `dir`. Returns the paths written.
 pub fn write_outputs(
     res: &SweepResult,
     file: &ScenarioFile,
     dir: &Path,
     command_line: &str,
     plots: bool,
+) -> Result<Vec<PathBuf>, SweepError> {
+    let mut out = write_rows_and_replays(res, file, dir)?;
+    let json_path = dir.join("sweep.json");
+    let text = serde_json::to_string_pretty(&res.summary_json(command_line)).unwrap_or_default();
+    std::fs::write(&json_path, text + "\n").map_err(|e| SweepError::Write {
+        path: json_path.clone(),
+        reason: e.to_string(),
+    })?;
+    out.push(json_path);
+    if plots {
+        let paths = super::plots::write_plots(res, dir).map_err(|e| SweepError::Write {
+            path: dir.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        out.extend(paths);
+    }
+    Ok(out)
+}
+
+/// Writes `runs.csv` and, under `replay/`, the scenarios of the worst runs, of the violating runs
+/// and of the runs with a fault status (at most 100 of each) into `dir`. Returns the paths written.
+pub fn write_rows_and_replays(
+    res: &SweepResult,
+    file: &ScenarioFile,
+    dir: &Path,
 ) -> Result<Vec<PathBuf>, SweepError> {
     let werr = |p: &Path| {
         let p = p.to_path_buf();
@@ -186,10 +137,6 @@ pub fn write_outputs(
     let csv = dir.join("runs.csv");
     res.write_csv(&csv)?;
     out.push(csv);
-    let json_path = dir.join("sweep.json");
-    let text = serde_json::to_string_pretty(&res.summary_json(command_line)).unwrap_or_default();
-    std::fs::write(&json_path, text + "\n").map_err(werr(&json_path))?;
-    out.push(json_path);
     let mut replay: Vec<usize> = res.stats().iter().flat_map(|s| s.worst.clone()).collect();
     replay.extend(
         (0..res.rows.len())
@@ -233,13 +180,6 @@ pub fn write_outputs(
         );
         std::fs::write(&p, head + &body).map_err(werr(&p))?;
         out.push(p);
-    }
-    if plots {
-        let paths = super::plots::write_plots(res, dir).map_err(|e| SweepError::Write {
-            path: dir.to_path_buf(),
-            reason: e.to_string(),
-        })?;
-        out.extend(paths);
     }
     Ok(out)
 }

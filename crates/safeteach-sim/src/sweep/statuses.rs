@@ -25,6 +25,20 @@ pub fn status_names(bits: u32) -> String {
         .join("|")
 }
 
+/// The bit set of `|`-separated status names ([`status_names`] read back); `None` for an
+/// unknown name.
+pub(crate) fn status_bits(names: &str) -> Option<u32> {
+    if names.is_empty() {
+        return Some(0);
+    }
+    names.split('|').try_fold(0, |bits, name| {
+        StepStatus::ALL
+            .iter()
+            .position(|s| s.as_str() == name)
+            .map(|i| bits | 1 << i)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -44,6 +58,16 @@ mod tests {
                 s.as_str()
             );
             assert_eq!(status_names(b), s.as_str());
+            assert_eq!(status_bits(s.as_str()), Some(b));
         }
+    }
+
+    #[test]
+    fn status_names_read_back() {
+        let all = (1u32 << StepStatus::ALL.len()) - 1;
+        for bits in [0, 0b11, 0b101, all] {
+            assert_eq!(status_bits(&status_names(bits)), Some(bits));
+        }
+        assert_eq!(status_bits("nominal|bogus"), None);
     }
 }
