@@ -198,7 +198,13 @@ pub fn run(args: &Args) -> Result<()> {
     let res = res?;
     if args.shard.is_none() {
         let merged = merge(vec![res], std::slice::from_ref(&args.out))?;
-        return write_sweep(&merged.result, &merged.file, &args.out, args.check, !args.no_plots);
+        return write_sweep(
+            &merged.result,
+            &merged.file,
+            &args.out,
+            args.check,
+            !args.no_plots,
+        );
     }
     let written = write_shard(&res, &args.out)?;
     let (part, _) = res.result(&args.out)?;
@@ -274,7 +280,10 @@ pub fn write_sweep(
 
 /// With `check`: a runtime failure when the exact form of `res` has a violation.
 fn check(res: &SweepResult, check: bool) -> Result<()> {
-    let exact = res.stats().into_iter().find(|f| f.form == DynamicsForm::Exact);
+    let exact = res
+        .stats()
+        .into_iter()
+        .find(|f| f.form == DynamicsForm::Exact);
     match exact {
         Some(f) if check && f.violations > 0 => Err(runtime_failure(format!(
             "--check: the exact form violated safety in {} of {} runs",

@@ -185,7 +185,15 @@ pub fn sweep(
     progress: &(dyn Fn() + Sync),
 ) -> Result<SweepResult, SweepError> {
     let d = run_draws(file, source, base, opt, 0..opt.runs, progress)?;
-    SweepResult::from_rows(file, source, opt.clone(), d.rows, d.invalid, d.wall_s, d.threads)
+    SweepResult::from_rows(
+        file,
+        source,
+        opt.clone(),
+        d.rows,
+        d.invalid,
+        d.wall_s,
+        d.threads,
+    )
 }
 
 /// What running some draws of a sweep gave.

@@ -219,3 +219,120 @@ fn read_row(line: &str, names: &[String], file: &str, n: usize) -> Result<RunRow
         measured,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+    use crate::sweep::SweepOptions;
+
+    /// Rows with values that a shortened or rounded format would change, and non-finite ones.
+    #[test]
+    fn rows_read_back_bit_for_bit() {
+        let file = Scenario::egg().unwrap().file;
+        let names = crate::sweep::spec_of(&file, "egg")
+            .unwrap()
+            .parameter_names(&file);
+        let values = [
+            0.1 + 0.2,
+            -0.0,
+            1e-300,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        let row = |index: usize, form: DynamicsForm, k: usize| {
+            let x = |j: usize| values[(k + j) % values.len()];
+            RunRow {
+                index,
+                seed: u64::MAX - index as u64,
+                form,
+                params: (0..names.len()).map(x).collect(),
+                measured: RunRowCore {
+                    min_h: x(0),
+                    min_margin: x(1),
+                    min_margin_time: x(2),
+                    active_time: x(3),
+                    min_tank_energy: x(4),
+                    max_tau: x(5),
+                    max_effort_ratio: x(6),
+                    max_torque_rate: 1.0 / 3.0,
+                    effort_limit_steps: k,
+                    statuses: (1 << k) | 1,
+                    flags: safeteach::StepFlag::ALL.into_iter().take(k).collect(),
+                    non_finite_command: k % 2 == 1,
+                    plant_failure: (k % 2 == 0).then_some(k * 1000),
+                    violation: k % 3 == 0,
+                    wall_s: 0.25,
+                },
+            }
+        };
+        let rows: Vec<RunRow> = (0..4)
+            .map(|k| row(k / 2, [DynamicsForm::Exact, DynamicsForm::Paper][k % 2], k))
+            .collect();
+        let opt = SweepOptions {
+            runs: 2,
+            seed: 1,
+            forms: vec![DynamicsForm::Exact, DynamicsForm::Paper],
+            duration: None,
+        };
+        let res = SweepResult::from_rows(&file, "egg", opt, rows.clone(), vec![], 1.0, 1).unwrap();
+        let dir = std::env::temp_dir().join(format!("safeteach-runs-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("runs.csv");
+        res.write_csv(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let back = read_rows(&text, "runs.csv", &names).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(back.len(), rows.len());
+        for (a, b) in back.iter().zip(&rows) {
+            // Bits, so that NaN and −0 count.
+            let bits = |r: &RunRow| {
+                let m = &r.measured;
+                let mut v: Vec<u64> = [
+                    m.min_h,
+                    m.min_margin,
+                    m.min_margin_time,
+                    m.active_time,
+                    m.min_tank_energy,
+                    m.max_tau,
+                    m.max_effort_ratio,
+                    m.max_torque_rate,
+                    m.wall_s,
+                ]
+                .iter()
+                .chain(&r.params)
+                .map(|x| x.to_bits())
+                .collect();
+                v.extend([
+                    r.index as u64,
+                    r.seed,
+                    m.effort_limit_steps as u64,
+                    u64::from(m.statuses),
+                ]);
+                v
+            };
+            assert_eq!(bits(a), bits(b));
+            assert_eq!(
+                (
+                    a.form,
+                    a.plant_failure,
+                    a.non_finite_command,
+                    a.violation,
+                    a.flags
+                ),
+                (
+                    b.form,
+                    b.plant_failure,
+                    b.non_finite_command,
+                    b.violation,
+                    b.flags
+                )
+            );
+        }
+        // A header of other parameters is refused, naming the file and the line.
+        let e = read_rows(&text, "runs.csv", &names[1..]).unwrap_err();
+        assert_eq!((e.file.as_str(), e.line), ("runs.csv", 1));
+    }
+}

@@ -214,7 +214,10 @@ pub enum MergeError {
 }
 
 fn list(v: &[usize]) -> String {
-    v.iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", ")
+    v.iter()
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The hash that identifies a scenario's text in a manifest: `fnv1a64:` and 16 hex digits (a
@@ -350,11 +353,10 @@ pub fn read_shard(dir: &Path) -> Result<ShardRun, MergeError> {
             .map_err(|reason| MergeError::Read { path, reason })
     };
     let text = read(MANIFEST_FILE)?;
-    let manifest: ShardManifest =
-        serde_json::from_str(&text).map_err(|e| MergeError::Read {
-            path: dir.join(MANIFEST_FILE),
-            reason: e.to_string(),
-        })?;
+    let manifest: ShardManifest = serde_json::from_str(&text).map_err(|e| MergeError::Read {
+        path: dir.join(MANIFEST_FILE),
+        reason: e.to_string(),
+    })?;
     let file = manifest.scenario_file(dir)?;
     let names = super::spec_of(&file, &manifest.source)
         .map_err(SweepError::from)?
@@ -386,7 +388,10 @@ fn check_rows(run: &ShardRun, opt: &SweepOptions, dir: &Path) -> Result<(), Merg
     let mut per_draw = vec![Vec::new(); expected.len()];
     for r in &run.rows {
         if !expected.contains(&r.index) {
-            return Err(bad(format!("a row of draw {} outside {expected:?}", r.index)));
+            return Err(bad(format!(
+                "a row of draw {} outside {expected:?}",
+                r.index
+            )));
         }
         if r.seed != run_seed(m.base_seed, r.index as u64) {
             return Err(bad(format!(
@@ -485,8 +490,7 @@ pub fn merge(runs: Vec<ShardRun>, dirs: &[PathBuf]) -> Result<Merged, MergeError
         .flat_map(|r| r.manifest.invalid_draws.iter().cloned())
         .collect();
     let rows = runs.into_iter().flat_map(|r| r.rows).collect();
-    let result =
-        SweepResult::from_rows(&file, &source, opt, rows, invalid, wall_s, threads)?;
+    let result = SweepResult::from_rows(&file, &source, opt, rows, invalid, wall_s, threads)?;
     Ok(Merged { result, file })
 }
 
@@ -497,4 +501,57 @@ pub fn merge_dirs(dirs: &[PathBuf]) -> Result<Merged, MergeError> {
         .map(|d| read_shard(d))
         .collect::<Result<Vec<_>, _>>()?;
     merge(runs, dirs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shards_partition_the_draws() {
+        for runs in [0, 1, 2, 7, 12, 100, 1_000_001] {
+            for count in [1, 2, 3, 7, 100] {
+                let mut next = 0;
+                for index in 0..count {
+                    let d = Shard { index, count }.draws(runs);
+                    assert_eq!(d.start, next, "{index}/{count} of {runs}");
+                    // Balanced: sizes differ by at most one draw.
+                    assert!(d.len() == runs / count || d.len() == runs / count + 1);
+                    next = d.end;
+                }
+                assert_eq!(next, runs, "{count} shards of {runs}");
+            }
+        }
+    }
+
+    #[test]
+    fn shard_values_parse_and_are_checked() {
+        assert_eq!(
+            "7/100".parse(),
+            Ok(Shard {
+                index: 7,
+                count: 100
+            })
+        );
+        assert_eq!("0/1".parse(), Ok(Shard::WHOLE));
+        assert_eq!(
+            Shard {
+                index: 7,
+                count: 100
+            }
+            .to_string(),
+            "7/100"
+        );
+        for bad in ["3/3", "0/0", "1", "x/3", "1/", "-1/3", ""] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_scenario_hash_tells_texts_apart() {
+        assert_eq!(scenario_hash("a = 1"), scenario_hash("a = 1"));
+        assert_ne!(scenario_hash("a = 1"), scenario_hash("a = 2"));
+        // FNV-1a 64 of the empty string is its offset basis.
+        assert_eq!(scenario_hash(""), "fnv1a64:cbf29ce484222325");
+    }
 }
