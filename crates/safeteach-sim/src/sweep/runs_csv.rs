@@ -262,8 +262,8 @@ mod tests {
                     statuses: (1 << k) | 1,
                     flags: safeteach::StepFlag::ALL.into_iter().take(k).collect(),
                     non_finite_command: k % 2 == 1,
-                    plant_failure: (k % 2 == 0).then_some(k * 1000),
-                    violation: k % 3 == 0,
+                    plant_failure: k.is_multiple_of(2).then_some(k * 1000),
+                    violation: k.is_multiple_of(3),
                     wall_s: 0.25,
                 },
             }
