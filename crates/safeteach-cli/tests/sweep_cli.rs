@@ -1,6 +1,8 @@
 //! `safeteach sweep` end to end on a few short runs: exit codes, the files it writes, one row
 //! per (draw, form) in `runs.csv`, both forms in `sweep.json`, and that a drawn run's seed is
-//! accepted by `simulate --seed` (exact replay is checked in `safeteach-sim/tests/sweep.rs`).
+//! accepted by `simulate --seed` (exact replay is checked in `safeteach-sim/tests/sweep.rs`);
+//! `--shard K/N` and `sweep merge`: the merge of shards equals the single run, and the merge
+//! refuses missing, duplicate and foreign shards.
 
 use serde_json::Value;
 use std::path::PathBuf;
@@ -123,7 +125,8 @@ fn csv_without_wall_time(dir: &std::path::Path) -> Vec<Vec<String>> {
 
 /// `sweep.json` without the fields of the wall clock and of the process: `wall_s` and
 /// `throughput_runs_per_s` (measured time; a merge's is the sum of its shards') and
-/// `command_line` (the merge's command line is not the sweep's).
+/// `command_line` (the merge's command line is not the sweep's). `threads` stays in: every
+/// process of the test runs on this machine with the same thread count.
 fn json_without_wall_clock(dir: &std::path::Path) -> Value {
     let text = std::fs::read_to_string(dir.join("sweep.json")).unwrap();
     let mut v: Value = serde_json::from_str(&text).unwrap();
