@@ -273,7 +273,8 @@ pub fn active_intervals(samples: &[Sample], dt: f64) -> Vec<[f64; 2]> {
 }
 
 /// The passivity verdict of a run: the tank never below `delta` (with [`TANK_TOLERANCE_J`]) and
-/// no step flagged `tank_limit` or `decomposition_failed`.
+/// no step flagged `tank_limit` (a step flagged `decomposition_failed` booked the correction's
+/// power directly and is passive; the reason counts them).
 pub fn passivity(s: &[Sample], delta: f64) -> Verdict {
     let time_of = |k: usize| s[k].record.time;
     let (tank_min, tank_min_k) = s
@@ -297,31 +298,25 @@ pub fn passivity(s: &[Sample], delta: f64) -> Verdict {
             s[k].record.tank_energy
         ));
     }
-    for (flag, name, what) in [
-        (
-            StepFlag::TankLimit,
-            "tank_limit",
-            "the tank could not pay for the stiffness variation",
-        ),
-        (
-            StepFlag::DecompositionFailed,
-            "decomposition_failed",
-            "no passive stiffness/damping variation explained the correction",
-        ),
-    ] {
-        if let Some((k, count)) = flagged(flag) {
-            reasons.push(format!(
-                "{what}: first {name} at t = {:.3} s ({count} steps)",
-                time_of(k)
-            ));
-        }
+    if let Some((k, count)) = flagged(StepFlag::TankLimit) {
+        reasons.push(format!(
+            "the tank could not pay for the step's booking: first tank_limit at t = {:.3} s \
+             ({count} steps)",
+            time_of(k)
+        ));
     }
     if reasons.is_empty() {
+        let direct = match flagged(StepFlag::DecompositionFailed) {
+            Some((_, count)) => format!(
+                " ({count} steps without a variation (51) booked the correction's power directly)"
+            ),
+            None => String::new(),
+        };
         Verdict {
             value: true,
             reason: format!(
                 "tank ≥ δ = {delta} J throughout (min {tank_min:.4} J at t = {:.3} s); no step \
-                 flagged tank_limit or decomposition_failed",
+                 flagged tank_limit{direct}",
                 s.get(tank_min_k).map_or(0.0, |x| x.record.time)
             ),
         }
@@ -337,8 +332,7 @@ pub fn passivity(s: &[Sample], delta: f64) -> Verdict {
 /// - `safe`: [`crate::truth::RunTruth::safety`] of the guided run (no step with
 ///   `‖Δρ‖ < D_s − 1 mm`, every distance and command finite, no fault, the plant integrated to the
 ///   end);
-/// - `passive`: [`passivity`] (the tank never below `δ`, no step flagged `tank_limit` or
-///   `decomposition_failed`).
+/// - `passive`: [`passivity`] (the tank never below `δ`, no step flagged `tank_limit`).
 pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
     let s = &sim.guided.samples;
     let dt = sim.settings.dt;

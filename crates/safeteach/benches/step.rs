@@ -122,9 +122,9 @@ fn bench(c: &mut Criterion) {
             let (dk, _) = stiffness_variation(black_box(&du), black_box(&dxi), &k, true).unwrap();
             let kp = k + dk;
             let alpha = choose_alpha(&kp, &dm, &d.mxi, 5.0, dxi.norm(), 0.9);
-            let pd = dissipated_power(&d.tool_velocity, &dxi, alpha, &dm);
+            let pd = dissipated_power(&d.tool_velocity, &dm);
             let pk = stiffness_power(&dxi, &kp, &k, 1e-3);
-            black_box(tank.predict(pd, pk, 1e-3))
+            black_box((alpha, tank.predict(pd, pk, 0.0, 1e-3)))
         })
     });
 }

@@ -8,8 +8,9 @@
 //! 3. `impedance`: pose error and the nominal impedance `k^d` (20)–(22);
 //! 4. `rows`: one barrier row (42)–(44) per obstacle, in the chosen dynamics form;
 //! 5. `qp`: the projection QP (45)–(47), and its fallback when the rows contradict each other;
-//! 6. `booking`: the compliance variation (48)–(51) booked with the tank (57)–(67), `α` and the
-//!    Lyapunov function (52)–(54);
+//! 6. `booking`: the compliance variation (48)–(51) booked with the tank (57)–(67) by the ports
+//!    of the impedance (the correction's power booked directly when no variation can be paid),
+//!    `α` and the Lyapunov function (52)–(54);
 //! 7. `command`: the joint torque (16).
 //!
 //! A stage that fails returns a [`FaultReason`] and the step sends the safe command instead
@@ -23,7 +24,7 @@ use crate::qp::{QpStatus, QpWorkspace};
 use crate::settings::{DynamicsForm, Obstacle, Settings};
 use crate::status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 use crate::step_io::{Command, ExternalEstimate, StepInput, StepRecord, StepTiming};
-use crate::tank::{dissipated_power, stiffness_power, Tank, TankUpdate};
+use crate::tank::{correction_power, dissipated_power, stiffness_power, Tank, TankUpdate};
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::ControllerError;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -38,7 +39,8 @@ pub const MAX_OBSTACLES: usize = 8;
 /// Row capacity of the QP (obstacles now; torque limits later).
 pub const QP_CAPACITY: usize = 16;
 
-/// One candidate split of `Δu` into `ΔK Δξ − ΔD ξ̇`, with what the tank would do with it.
+/// One candidate booking of `Δu`: a split into `ΔK Δξ − ΔD e` (51), or the nominal `K`, `D`
+/// with `Δu`'s power booked directly; with what the tank would do with it.
 #[derive(Clone, Copy)]
 struct Booking {
     k_prime: Mat6,
@@ -61,6 +63,8 @@ struct StepState {
     rho: Vector3<f64>,
     /// Tool twist `ξ̇` `[m/s; rad/s]`.
     xid: Vec6,
+    /// Reference twist `ξ̇_d` `[m/s; rad/s]`.
+    xid_ref: Vec6,
     /// `F̂_ext` `[N; Nm]`.
     fext_hat: Vec6,
     /// Pose error `Δξ` `[m; rad]`.
@@ -80,6 +84,7 @@ impl StepState {
             rec: StepRecord::empty(time),
             rho: Vector3::zeros(),
             xid: z,
+            xid_ref: z,
             fext_hat: z,
             dxi: z,
             kd: z,
@@ -302,6 +307,7 @@ impl<const N: usize> Controller<N> {
         let st = &mut self.state;
         let rot = UnitQuaternion::from_rotation_matrix(&self.data.o_t_ee.rotation);
         st.dxi = pose_error(&r.position, &r.orientation, &st.rho, &rot);
+        st.xid_ref = r.twist;
         st.kd = self.k * st.dxi - self.d * (st.xid - r.twist) + st.fext_hat;
     }
 
@@ -396,19 +402,21 @@ impl<const N: usize> Controller<N> {
     }
 
     /// Stage 6, booking the correction: `Δu` split into the stiffness and damping variations
-    /// `ΔK Δξ − ΔD ξ̇ = Δu` (48)–(51) that the tank (57)–(67) can pay for ([`Self::book`]), the
-    /// tank updated, `α` (53) and the Lyapunov function (52) with `K` and with `K'`.
+    /// `ΔK Δξ − ΔD e = Δu` (48)–(51), `e = ξ̇ − ξ̇_d`, that the tank (57)–(67) can pay for, or its
+    /// power booked directly ([`Self::book`]); the tank updated, `α` (53) and the Lyapunov
+    /// function (52) with `K` and with `K'`.
     fn booking(&mut self) {
         let (du, dxi, xid) = (self.state.du, self.state.dxi, self.state.xid);
+        let e = xid - self.state.xid_ref;
         let mut flags = self.state.rec.flags;
-        let b = self.book(&du, &dxi, &xid, &mut flags);
+        let b = self.book(&du, &dxi, &e, &mut flags);
         self.tank.commit(&b.update);
         self.k_prime_prev = b.k_prime;
         let (dk, dd) = (b.k_prime - self.k, b.d_prime - self.d);
         let mxi = self.data.mxi;
         let rec = &mut self.state.rec;
         rec.flags = flags;
-        rec.decomposition_residual = (dk * dxi - dd * xid - du).norm();
+        rec.decomposition_residual = (dk * dxi - dd * e - du).norm();
         rec.lyapunov_v = lyapunov(&xid, &dxi, &mxi, &self.k, b.alpha);
         rec.lyapunov_h = lyapunov(&xid, &dxi, &mxi, &b.k_prime, b.alpha);
         rec.k_prime = b.k_prime;
@@ -419,6 +427,8 @@ impl<const N: usize> Controller<N> {
         rec.tank_sigma = b.update.sigma;
         rec.p_d = b.update.p_d;
         rec.p_k = b.update.p_k;
+        rec.p_u = b.update.p_u;
+        rec.tank_balance = b.update.energy;
         rec.alpha = b.alpha;
         rec.alpha_bound = b.alpha_bound;
     }
@@ -439,6 +449,7 @@ impl<const N: usize> Controller<N> {
         };
         rec.rho = st.rho;
         rec.xid = st.xid;
+        rec.xid_ref = st.xid_ref;
         rec.dxi = st.dxi;
         rec.fext_hat = st.fext_hat;
         rec.kd = st.kd;
@@ -477,6 +488,7 @@ impl<const N: usize> Controller<N> {
         });
         self.state.rec.status = StepStatus::Fault(reason);
         self.state.rec.tank_energy = self.tank.energy();
+        self.state.rec.tank_balance = self.tank.energy();
         self.finish(input, tau, tau - g)
     }
 
@@ -510,15 +522,34 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// Splits `Δu` into stiffness and damping variations and books the tank: the largest share
-    /// `θ` of `Δu` explained by stiffness such that `K', D' ≻ 0` and `T ≥ δ`.
-    fn book(&self, du: &Vec6, dxi: &Vec6, xid: &Vec6, flags: &mut StepFlags) -> Booking {
+    /// Books `Δu` with the tank (`docs/math.md`, "Passivity by ports"), in this order:
+    /// 1. the largest share `θ` of `Δu` explained by stiffness such that `K', D' ≻ 0` and
+    ///    `T ≥ δ` (`θ = 1` whenever the tank can pay; lowered by bisection (65)–(67) otherwise,
+    ///    `damping_increased`), paying `P_K` (59) and credited `P_D` (58) of `D'` on `e`;
+    /// 2. when no such split exists: `K' = K`, `D' = D` and the correction's port power
+    ///    `P_u = eᵀ Δu` paid directly (`decomposition_failed`, passive);
+    /// 3. when the tank cannot pay that either: `tank_limit`, the cheaper of the two bookings
+    ///    with the tank held at `δ` (passivity not certified for the step).
+    fn book(&self, du: &Vec6, dxi: &Vec6, e: &Vec6, flags: &mut StepFlags) -> Booking {
         let s = &self.settings;
         let force_only = is_force_only(du);
         let mxi = self.data.mxi;
         let ndxi = dxi.norm();
         // ΔD may add at most `max_damping_factor` times the largest nominal damping.
         let max_dd = s.max_damping_factor * s.damping.iter().copied().fold(0.0, f64::max);
+        let booking = |k_prime: Mat6, d_prime: Mat6, p_u: f64, share: f64| -> Booking {
+            let alpha = choose_alpha(&k_prime, &d_prime, &mxi, self.k_c, ndxi, s.alpha_fraction);
+            let p_d = dissipated_power(e, &d_prime);
+            let p_k = stiffness_power(dxi, &k_prime, &self.k_prime_prev, s.dt);
+            Booking {
+                k_prime,
+                d_prime,
+                alpha,
+                alpha_bound: alpha / s.alpha_fraction,
+                update: self.tank.predict(p_d, p_k, p_u, s.dt),
+                share,
+            }
+        };
         let eval = |theta: f64| -> Option<Booking> {
             let dk = if theta > 0.0 {
                 stiffness_variation(&(du * theta), dxi, &self.k, force_only)?.0
@@ -526,30 +557,15 @@ impl<const N: usize> Controller<N> {
                 Mat6::zeros()
             };
             let dd = if theta < 1.0 {
-                damping_variation(&(du * (1.0 - theta)), xid, force_only, max_dd)?
+                damping_variation(&(du * (1.0 - theta)), e, force_only, max_dd)?
             } else {
                 Mat6::zeros()
             };
-            let k_prime = self.k + dk;
-            let d_prime = self.d + dd;
-            let alpha = choose_alpha(&k_prime, &d_prime, &mxi, self.k_c, ndxi, s.alpha_fraction);
-            let p_d = dissipated_power(xid, dxi, alpha, &d_prime);
-            let p_k = stiffness_power(dxi, &k_prime, &self.k_prime_prev, s.dt);
-            let update = self.tank.predict(p_d, p_k, s.dt);
-            Some(Booking {
-                k_prime,
-                d_prime,
-                alpha,
-                alpha_bound: alpha / s.alpha_fraction,
-                update,
-                share: theta,
-            })
+            Some(booking(self.k + dk, self.d + dd, 0.0, theta))
         };
         let full = eval(1.0);
-        if let Some(b) = full {
-            if self.tank.admits(&b.update) {
-                return b;
-            }
+        if let Some(b) = full.filter(|b| self.tank.admits(&b.update)) {
+            return b;
         }
         if let Some(b0) = eval(0.0).filter(|b| self.tank.admits(&b.update)) {
             // (65)–(67): more damping, less stiffness, until the tank holds.
@@ -567,26 +583,22 @@ impl<const N: usize> Controller<N> {
             flags.insert(StepFlag::DampingIncreased);
             return best;
         }
-        if let Some(mut b) = full {
-            // Stiffness explains Δu but the tank cannot pay and damping cannot help.
-            flags.insert(StepFlag::TankLimit);
-            b.update.energy = b.update.energy.max(self.tank.lower_bound());
-            return b;
+        // No payable split: the nominal impedance plus Δu as a force whose power through the
+        // impedance's port is paid as it flows.
+        let direct = booking(self.k, self.d, correction_power(e, du), 1.0);
+        if self.tank.admits(&direct.update) {
+            flags.insert(StepFlag::DecompositionFailed);
+            return direct;
         }
-        flags.insert(StepFlag::DecompositionFailed);
-        let k_prime = self.k;
-        let alpha = choose_alpha(&k_prime, &self.d, &mxi, self.k_c, ndxi, s.alpha_fraction);
-        let p_d = dissipated_power(xid, dxi, alpha, &self.d);
-        let p_k = stiffness_power(dxi, &k_prime, &self.k_prime_prev, s.dt);
-        let mut update = self.tank.predict(p_d, p_k, s.dt);
-        update.energy = update.energy.max(self.tank.lower_bound());
-        Booking {
-            k_prime,
-            d_prime: self.d,
-            alpha,
-            alpha_bound: alpha / s.alpha_fraction,
-            update,
-            share: 1.0,
+        flags.insert(StepFlag::TankLimit);
+        // Neither can be paid: the one that needs less of the missing energy (the tank is held
+        // at δ by `Tank::commit`).
+        match full {
+            Some(b) if b.update.energy > direct.update.energy => b,
+            _ => {
+                flags.insert(StepFlag::DecompositionFailed);
+                direct
+            }
         }
     }
 }

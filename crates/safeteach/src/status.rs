@@ -106,10 +106,13 @@ pub enum StepFlag {
     Unsafe,
     /// The constraints contradict each other; the most critical one alone was enforced.
     QpInfeasible,
-    /// No stiffness/damping variation with `K', D' ≻ 0` explains the correction (51).
+    /// No stiffness/damping variation with `K', D' ≻ 0` that the tank can pay explains the
+    /// correction (51): `K' = K`, `D' = D` and the correction's power `P_u` was booked directly
+    /// (information; the step stays passive unless it is also flagged `tank_limit`).
     DecompositionFailed,
-    /// The tank could not pay for the stiffness variation: the booking was capped at `δ`
-    /// and passivity is not certified for this step.
+    /// The tank could not pay for the step's booking, neither a variation (51) nor the
+    /// correction's power: its balance fell below `δ`, the tank was held at `δ` and passivity is
+    /// not certified for this step.
     TankLimit,
     /// The damping was increased to keep the tank above `δ` (65)–(67).
     DampingIncreased,

@@ -55,6 +55,9 @@ pub struct StepRecord {
     pub rho: Vector3<f64>,
     /// Tool twist `ξ̇` `[m/s; rad/s]`.
     pub xid: Vec6,
+    /// Reference twist `ξ̇_d` of the step's input `[m/s; rad/s]` (zero until the impedance
+    /// stage has run).
+    pub xid_ref: Vec6,
     /// Pose error `Δξ` `[m; rad]`.
     pub dxi: Vec6,
     /// `F̂_ext` `[N; Nm]`.
@@ -71,7 +74,8 @@ pub struct StepRecord {
     pub d_prime: Mat6,
     /// Share of `Δu` explained by stiffness (1: only `ΔK`, as in the paper's experiment).
     pub stiffness_share: f64,
-    /// Residual `‖ΔK Δξ − ΔD ξ̇ − Δu‖` of (51) (N).
+    /// Residual `‖ΔK Δξ − ΔD (ξ̇ − ξ̇_d) − Δu‖` of (51) (N): 0 to round-off when a variation
+    /// explains `Δu`, `‖Δu‖` when it was booked directly (`P_u`).
     pub decomposition_residual: f64,
     /// Number of obstacles (valid entries of the arrays below).
     pub obstacles: usize,
@@ -99,6 +103,12 @@ pub struct StepRecord {
     pub p_d: f64,
     /// `P_K` (59) (W).
     pub p_k: f64,
+    /// `P_u = (ξ̇ − ξ̇_d)ᵀ Δu`, the power of a correction booked directly (W); 0 when a variation
+    /// (51) explains it.
+    pub p_u: f64,
+    /// The tank's balance before any clamp, `T_prev + dt (φ P_D − σ (P_K + P_u))` (J): below `δ`
+    /// exactly on the steps flagged `tank_limit` (the tank then holds `δ`).
+    pub tank_balance: f64,
     /// `α` (53).
     pub alpha: f64,
     /// The bound of (53) that `α` stays below.
@@ -123,6 +133,7 @@ impl StepRecord {
             flags: StepFlags::default(),
             rho: Vector3::zeros(),
             xid: z,
+            xid_ref: z,
             dxi: z,
             fext_hat: z,
             kd: z,
@@ -151,6 +162,8 @@ impl StepRecord {
             tank_sigma: 0.0,
             p_d: 0.0,
             p_k: 0.0,
+            p_u: 0.0,
+            tank_balance: 0.0,
             alpha: 0.0,
             alpha_bound: 0.0,
             lyapunov_v: 0.0,

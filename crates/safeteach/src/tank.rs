@@ -1,24 +1,37 @@
-//! The energy tank that keeps the stiffness variation passive, eqs. (8)–(10) and (57)–(67).
+//! The energy tank that keeps the compliance variation passive, eqs. (8)–(10) and (57)–(67),
+//! booked by the ports of the impedance (derivation: `docs/math.md`, "Passivity by ports").
 //!
-//! State `z` with energy `T = ½ z²` (9); `Ṫ = φ P_D − σ P_K` (10) with the dissipated power
-//! `P_D = ½ (ξ̇ − αΔξ)ᵀ D' (ξ̇ − αΔξ)` (58) and the stiffness-variation power
-//! `P_K = ½ Δξᵀ K̇' Δξ` (59). `φ = 0` at or above `T̄` (storage off), else 1; `σ = 1` when
-//! `P_K > 0` (the variation draws energy, Sec. III-E), `σ = φ` otherwise. Integrated exactly
-//! over one control period with `K̇' = (K'ₖ − K'ₖ₋₁)/dt`, so that the energy drawn in a step
-//! is exactly `½ Δξᵀ (K'ₖ − K'ₖ₋₁) Δξ` (66).
+//! State `z` with energy `T = ½ z²` (9); `Ṫ = φ P_D − σ (P_K + P_u)` (10) with
+//! - the dissipated power `P_D = ½ eᵀ D' e` (58) of the varied damper on the relative velocity
+//!   `e = ξ̇ − ξ̇_d` that the impedance (22) damps (the paper writes `ξ̇ − αΔξ`, for a fixed
+//!   reference; its `−αΔξ` would credit `½ α² Δξᵀ D' Δξ` to an arm held at rest, where no damper
+//!   dissipates anything, so it is left out);
+//! - the stiffness-variation power `P_K = ½ Δξᵀ K̇' Δξ` (59);
+//! - the power `P_u = eᵀ Δu` of a correction booked directly, when no variation (51) that the
+//!   tank can pay explains it (0 otherwise).
+//!
+//! `φ = 0` at or above `T̄` (storage off), else 1; `σ = 1` when `P_K + P_u > 0` (the step draws
+//! energy, Sec. III-E), `σ = φ` otherwise. Integrated over one control period with
+//! `K̇' = (K'ₖ − K'ₖ₋₁)/dt`, so that the energy drawn in a step is exactly
+//! `½ Δξᵀ (K'ₖ − K'ₖ₋₁) Δξ` (66).
 
 use crate::settings::TankSettings;
 use safeteach_dynamics::{Mat6, Vec6};
 
-/// Dissipated power `P_D` (58) (W).
-pub fn dissipated_power(xid: &Vec6, dxi: &Vec6, alpha: f64, d: &Mat6) -> f64 {
-    let e = xid - dxi * alpha;
+/// Dissipated power `P_D = ½ eᵀ D' e` (58) with the relative velocity `e = ξ̇ − ξ̇_d` (W).
+pub fn dissipated_power(e: &Vec6, d: &Mat6) -> f64 {
     0.5 * e.dot(&(d * e))
 }
 
 /// Stiffness-variation power `P_K` (59) with `K̇' = (k_new − k_old)/dt` (W).
 pub fn stiffness_power(dxi: &Vec6, k_new: &Mat6, k_old: &Mat6, dt: f64) -> f64 {
     0.5 * dxi.dot(&((k_new - k_old) * dxi)) / dt
+}
+
+/// Power `P_u = eᵀ Δu` that a correction `Δu` booked directly exchanges with the arm through the
+/// impedance's port (W): what the tank pays when `Δu` is not explained by a variation (51).
+pub fn correction_power(e: &Vec6, du: &Vec6) -> f64 {
+    e.dot(du)
 }
 
 /// One prediction of the tank over a control period.
@@ -32,7 +45,9 @@ pub struct TankUpdate {
     pub p_d: f64,
     /// `P_K` (W).
     pub p_k: f64,
-    /// Energy after the period (J).
+    /// `P_u` (W).
+    pub p_u: f64,
+    /// Energy after the period, before any clamp: `T + dt (φ P_D − σ (P_K + P_u))` (J).
     pub energy: f64,
 }
 
@@ -69,16 +84,18 @@ impl Tank {
         self.lower
     }
 
-    /// What one period with powers `p_d ≥ 0`, `p_k` would do: (10) integrated over `dt`.
-    pub fn predict(&self, p_d: f64, p_k: f64, dt: f64) -> TankUpdate {
+    /// What one period with powers `p_d ≥ 0`, `p_k`, `p_u` would do: (10) integrated over `dt`.
+    pub fn predict(&self, p_d: f64, p_k: f64, p_u: f64, dt: f64) -> TankUpdate {
         let phi = if self.energy < self.upper { 1.0 } else { 0.0 };
-        let sigma = if p_k > 0.0 { 1.0 } else { phi };
+        let draw = p_k + p_u;
+        let sigma = if draw > 0.0 { 1.0 } else { phi };
         TankUpdate {
             phi,
             sigma,
             p_d,
             p_k,
-            energy: self.energy + dt * (phi * p_d - sigma * p_k),
+            p_u,
+            energy: self.energy + dt * (phi * p_d - sigma * draw),
         }
     }
 
@@ -88,7 +105,7 @@ impl Tank {
     }
 
     /// Applies an update. The energy is never set below `δ` (an update that would go below is
-    /// the caller's to reject — that clamp only guards round-off), nor above `T̄`: storage is off
+    /// the caller's to reject or to flag `tank_limit`: the clamp is then not a booking), nor above `T̄`: storage is off
     /// there (`φ = 0`), and a stiffness refund that would overshoot `T̄` in one period is dropped,
     /// i.e. dissipated, which can only help passivity.
     pub fn commit(&mut self, u: &TankUpdate) {
@@ -112,39 +129,51 @@ mod tests {
             upper_bound: 2.0,
             lower_bound: 0.1,
         });
-        let u = t.predict(3.0, 5.0, 0.1);
+        let u = t.predict(3.0, 5.0, 0.0, 0.1);
         assert_eq!((u.phi, u.sigma), (1.0, 1.0));
         assert!((u.energy - (1.0 + 0.1 * (3.0 - 5.0))).abs() < 1e-15);
-        let u = t.predict(3.0, -5.0, 0.1);
+        let u = t.predict(3.0, -5.0, 0.0, 0.1);
         assert_eq!((u.phi, u.sigma), (1.0, 1.0));
         let full = Tank::new(&TankSettings {
             initial_energy: 2.0,
             upper_bound: 2.0,
             lower_bound: 0.1,
         });
-        let u = full.predict(3.0, -5.0, 0.1);
+        let u = full.predict(3.0, -5.0, 0.0, 0.1);
         assert_eq!(
             (u.phi, u.sigma),
             (0.0, 0.0),
             "full tank stores nothing, returned energy is lost"
         );
-        let u = full.predict(3.0, 5.0, 0.1);
+        let u = full.predict(3.0, 5.0, 0.0, 0.1);
         assert_eq!((u.phi, u.sigma), (0.0, 1.0), "a draw is always booked");
         assert!(!Tank::new(&TankSettings {
             initial_energy: 0.2,
             upper_bound: 2.0,
             lower_bound: 0.1
         })
-        .admits(&t.predict(0.0, 20.0, 0.1)));
+        .admits(&t.predict(0.0, 20.0, 0.0, 0.1)));
+        // A correction booked directly draws like a stiffening, and a refund of one offsets it.
+        let u = t.predict(0.0, -2.0, 5.0, 0.1);
+        assert_eq!((u.phi, u.sigma), (1.0, 1.0));
+        assert!((u.energy - (1.0 - 0.1 * 3.0)).abs() < 1e-15);
+        let u = full.predict(0.0, 2.0, -5.0, 0.1);
+        assert_eq!(
+            (u.sigma, u.energy),
+            (0.0, 2.0),
+            "a full tank drops a net refund"
+        );
     }
 
     #[test]
-    fn dissipated_power_is_nonnegative_for_psd_damping() {
+    fn dissipated_power_is_nonnegative_and_zero_without_relative_motion() {
         let d = Mat6::from_diagonal(&Vec6::new(31.6, 31.6, 31.6, 6.3, 6.3, 6.3));
         for k in 0..100 {
-            let xid = Vec6::from_fn(|i, _| ((i * 31 + k * 17) % 13) as f64 - 6.0);
-            let dxi = Vec6::from_fn(|i, _| ((i * 7 + k * 5) % 11) as f64 * 0.01 - 0.05);
-            assert!(dissipated_power(&xid, &dxi, 0.3, &d) >= 0.0);
+            let e = Vec6::from_fn(|i, _| ((i * 31 + k * 17) % 13) as f64 - 6.0);
+            assert!(dissipated_power(&e, &d) >= 0.0);
         }
+        // Arm moving with its reference (or both at rest): no damper dissipates, nothing is
+        // credited, whatever the pose error (the paper's −αΔξ would credit ½α²ΔξᵀD'Δξ here).
+        assert_eq!(dissipated_power(&Vec6::zeros(), &d), 0.0);
     }
 }

@@ -1,15 +1,16 @@
 //! The variation of stiffness and damping that the QP's correction implies, eqs. (48)–(51):
-//! `Δu = ΔK Δξ − ΔD ξ̇` with `K' = K + ΔK` symmetric positive definite and `D' = D + ΔD`,
-//! `ΔD ⪰ 0`.
+//! `Δu = ΔK Δξ − ΔD e` with `K' = K + ΔK` symmetric positive definite and `D' = D + ΔD`,
+//! `ΔD ⪰ 0`, where `e = ξ̇ − ξ̇_d` is the velocity that the impedance (22) damps (the paper's
+//! (51) writes `ξ̇`, for a fixed reference; `docs/math.md`, "Passivity by ports").
 //!
 //! (51) alone does not determine `ΔK`; we take (see `docs/math.md`):
 //! - the minimum-Frobenius-norm symmetric `ΔK` with `ΔK x = y`:
 //!   `ΔK = (y xᵀ + x yᵀ)/‖x‖² − (xᵀy) x xᵀ/‖x‖⁴`, if `K + ΔK ≻ 0`;
 //! - otherwise, when `xᵀy > 0` (the correction stiffens), the positive-semidefinite secant
 //!   `ΔK = y yᵀ / (xᵀy)`, which keeps `K' ≻ 0` for any size;
-//! - the damping part, for a residual `r` to be produced by damping (`−ΔD ξ̇ = r`), is the
-//!   positive-semidefinite `ΔD = r rᵀ / (−ξ̇ᵀ r)`, possible when `ξ̇ᵀ r < 0` (the correction
-//!   opposes the motion).
+//! - the damping part, for a residual `r` to be produced by damping (`−ΔD e = r`), is the
+//!   positive-semidefinite `ΔD = r rᵀ / (−eᵀ r)`, possible when `eᵀ r < 0` (the correction
+//!   opposes the motion relative to the reference).
 //!
 //! When the correction has no moment part (the `exact` and `paper` forms), `ΔK` and `ΔD` act on
 //! the translational block only, `x = Δρ`, so the rotational stiffness stays as set.
@@ -108,11 +109,12 @@ pub fn stiffness_variation(
     None
 }
 
-/// A `ΔD ⪰ 0` with `−ΔD ξ̇ = r` (translational block only when `force_only`) whose norm
-/// `‖r‖² / (−ξ̇ᵀ r)` is at most `max_norm`, or `None`: when the residual does not oppose the
-/// velocity (`ξ̇ᵀ r ≥ 0`; damping can only dissipate), or when explaining it would need a damping
-/// beyond `max_norm` (near rest, `ξ̇ → 0`, any force would be "explained" by an unbounded ΔD,
-/// which would book fictitious dissipation into the tank).
+/// A `ΔD ⪰ 0` with `−ΔD e = r` for the relative velocity `e = xd = ξ̇ − ξ̇_d` (translational
+/// block only when `force_only`) whose norm `‖r‖² / (−eᵀ r)` is at most `max_norm`, or `None`:
+/// when the residual does not oppose the relative velocity (`eᵀ r ≥ 0`; damping can only
+/// dissipate), or when explaining it would need a damping beyond `max_norm` (near `e → 0` any
+/// force would be "explained" by an unbounded ΔD, which would book fictitious dissipation into
+/// the tank).
 pub fn damping_variation(r: &Vec6, xd: &Vec6, force_only: bool, max_norm: f64) -> Option<Mat6> {
     if r.iter().all(|v| *v == 0.0) {
         return Some(Mat6::zeros());

@@ -42,8 +42,11 @@ fn random_push(seed: u64, center: Vector3<f64>) -> impl Fn(f64, &Vector3<f64>) -
     }
 }
 
+/// The tank books every step by (10) and never needs its clamp at `δ`: the unclamped balance
+/// `T_prev + dt (φ P_D − σ (P_K + P_u))` stays ≥ δ on every step (no `tank_limit`), also with a
+/// small tank that cannot pay for the stiffenings, and the switches follow Sec. III-E.
 #[test]
-fn tank_never_below_delta_and_switches_as_specified() {
+fn tank_balance_stays_above_delta_and_switches_as_specified() {
     for (seed, tank) in [
         (1u64, TankSettings::default()),
         (
@@ -62,7 +65,7 @@ fn tank_never_below_delta_and_switches_as_specified() {
         };
         let mut ctrl = Controller::new(model(), settings, &[egg]).unwrap();
         let mut prev_energy = ctrl.tank_energy();
-        let (mut active, mut draws) = (0, 0);
+        let (mut active, mut draws, mut direct) = (0, 0, 0);
         closed_loop(
             &mut ctrl,
             q0(),
@@ -73,9 +76,14 @@ fn tank_never_below_delta_and_switches_as_specified() {
             |_, cmd, _| {
                 let r = &cmd.record;
                 assert!(
-                    r.tank_energy >= tank.lower_bound,
-                    "T = {} < δ at t = {}",
-                    r.tank_energy,
+                    !r.flags.contains(StepFlag::TankLimit),
+                    "tank_limit at t = {}",
+                    r.time
+                );
+                assert!(
+                    r.tank_balance >= tank.lower_bound,
+                    "unclamped balance {} < δ at t = {}",
+                    r.tank_balance,
                     r.time
                 );
                 assert!(r.p_d >= 0.0, "P_D = {} < 0", r.p_d);
@@ -87,20 +95,26 @@ fn tank_never_below_delta_and_switches_as_specified() {
                 assert_eq!(r.tank_phi, phi, "φ at t = {}", r.time);
                 assert_eq!(
                     r.tank_sigma,
-                    if r.p_k > 0.0 { 1.0 } else { phi },
+                    if r.p_k + r.p_u > 0.0 { 1.0 } else { phi },
                     "σ at t = {}",
                     r.time
                 );
-                if !r.flags.contains(StepFlag::TankLimit)
-                    && !r.flags.contains(StepFlag::DecompositionFailed)
-                {
-                    // (10) integrated over the period.
-                    // (10) integrated over the period; refunds beyond T̄ are dropped.
-                    let expect = (prev_energy + 1e-3 * (r.tank_phi * r.p_d - r.tank_sigma * r.p_k))
-                        .min(tank.upper_bound.max(prev_energy));
-                    assert!((r.tank_energy - expect).abs() < 1e-12 * (1.0 + expect.abs()));
+                // (10) integrated over the period; refunds beyond T̄ are dropped.
+                let balance =
+                    prev_energy + 1e-3 * (r.tank_phi * r.p_d - r.tank_sigma * (r.p_k + r.p_u));
+                assert!((r.tank_balance - balance).abs() < 1e-12 * (1.0 + balance.abs()));
+                let expect = balance.min(tank.upper_bound.max(prev_energy));
+                assert!((r.tank_energy - expect).abs() < 1e-12 * (1.0 + expect.abs()));
+                if r.flags.contains(StepFlag::DecompositionFailed) {
+                    direct += 1;
+                } else {
+                    assert_eq!(
+                        r.p_u, 0.0,
+                        "P_u booked beside a variation at t = {}",
+                        r.time
+                    );
                 }
-                if r.p_k > 0.0 {
+                if r.p_k + r.p_u > 0.0 {
                     draws += 1;
                 }
                 if r.active() {
@@ -109,6 +123,7 @@ fn tank_never_below_delta_and_switches_as_specified() {
                 prev_energy = r.tank_energy;
             },
         );
+        println!("seed {seed}: {active} active steps, {draws} draws, {direct} booked directly");
         assert!(
             active > 100 && draws > 10,
             "the test did not exercise the filter: {active} active steps, {draws} draws"
@@ -148,7 +163,7 @@ fn compliance_variation_solves_51_and_stays_positive_definite() {
                     } else {
                         let dk = r.k_prime - k;
                         let dd = r.d_prime - dmp;
-                        let res = (dk * r.dxi - dd * r.xid - r.du).norm();
+                        let res = (dk * r.dxi - dd * (r.xid - r.xid_ref) - r.du).norm();
                         assert!(
                             res <= 1e-9 * r.du.norm(),
                             "(51) residual {res} for |Δu| = {} at t = {}",

@@ -92,7 +92,9 @@ const POISON: [f64; 13] = [
 ];
 
 /// What any step must give: finite torques, within the effort limits when the status is Fault,
-/// a finite record of the tank not below `δ`.
+/// and a tank that needed its clamp at `δ` only on a step flagged `tank_limit` (the unclamped
+/// balance of every other step is ≥ δ; the tank energy itself is clamped, so `T ≥ δ` would
+/// assert nothing).
 fn check_command(ctrl: &Controller<6>, cmd: &Command<6>, what: &str) {
     assert!(
         cmd.tau.iter().all(|x| x.is_finite()),
@@ -116,11 +118,13 @@ fn check_command(ctrl: &Controller<6>, cmd: &Command<6>, what: &str) {
         }
     }
     let delta = ctrl.settings().tank.lower_bound;
+    let r = &cmd.record;
     assert!(
-        cmd.record.tank_energy >= delta && ctrl.tank_energy() >= delta,
-        "{what}: T = {} < δ = {delta}",
-        ctrl.tank_energy()
+        r.tank_balance >= delta || r.flags.contains(StepFlag::TankLimit),
+        "{what}: balance {} < δ = {delta} without tank_limit",
+        r.tank_balance
     );
+    assert_eq!(r.tank_energy, ctrl.tank_energy(), "{what}");
 }
 
 fn is_fault(s: StepStatus) -> bool {
@@ -894,13 +898,14 @@ fn tiny_tank() -> Settings {
 }
 
 /// A tiny tank (T₀ = 0.11 J, δ = 0.1 J, T̄ = 0.2 J) and an operator hammering the tool toward
-/// the egg (150 N, then 45 N, alternating every 50 ms, for 4 s): T never below δ on any step;
-/// the tank runs dry and the step reports it — damping_increased where more damping can take
-/// the correction, tank_limit where it cannot (the two mechanisms are pinned one by one by the
-/// next two tests); every status is reported (constrained while pushed), and the egg is never
-/// entered.
+/// the egg (150 N, then 45 N, alternating every 50 ms, for 4 s): the stiffenings cost more than
+/// the tank holds, so the steps report the fallbacks — damping_increased where more damping can
+/// take the correction, decomposition_failed where the correction's power is booked directly
+/// (the mechanisms are pinned one by one by the next tests) — and no step needs the clamp at δ
+/// (its unclamped balance stays ≥ δ, no tank_limit); every status is reported (constrained
+/// while pushed), and the egg is never entered.
 #[test]
-fn a_tank_that_would_run_dry_never_goes_below_delta() {
+fn a_tank_that_would_run_dry_never_needs_its_clamp() {
     let s = tiny_tank();
     let delta = s.tank.lower_bound;
     let egg = egg([0.0, 0.1, 0.0]);
@@ -929,11 +934,11 @@ fn a_tank_that_would_run_dry_never_goes_below_delta() {
             check_command(ctrl, cmd, &format!("step {k}"));
             let r = &cmd.record;
             assert!(
-                r.tank_energy >= delta,
-                "T = {} < δ at step {k}",
-                r.tank_energy
+                r.tank_balance >= delta && !r.flags.contains(StepFlag::TankLimit),
+                "balance {} < δ at step {k} ({})",
+                r.tank_balance,
+                r.flags
             );
-            assert_eq!(r.tank_energy, ctrl.tank_energy());
             for f in [
                 StepFlag::DampingIncreased,
                 StepFlag::TankLimit,
@@ -962,22 +967,22 @@ fn a_tank_that_would_run_dry_never_goes_below_delta() {
     // (`max_damping_factor`) and on the motion: both are reported, together on many steps.
     let count = |k: &str| counts.get(k).copied().unwrap_or(0);
     assert!(
-        count("damping_increased") + count("tank_limit") > 100,
-        "{counts:?}"
+        count("damping_increased") + count("decomposition_failed") > 100,
+        "the stiffenings were affordable: {counts:?}"
     );
+    assert_eq!(count("tank_limit"), 0, "{counts:?}");
     assert!(count("constrained") > 3000);
     assert!(m_min >= 0.0, "entered the egg: margin {m_min}");
-    assert!(
-        (t_min - delta).abs() < 1e-9,
-        "the tank never ran dry: T ≥ {t_min}"
-    );
+    assert!(t_min >= delta, "T = {t_min} < δ");
 }
 
 /// The tool at rest, the tiny tank, a 500 N wrench estimate toward the egg: the stiffening that
 /// explains the correction would cost ~2.4 J, the tank holds 0.01 J above δ and no damping can
-/// act on a tool at rest: tank_limit, T stays at δ, status constrained.
+/// act on a tool at rest; but a correction on a tool at rest (fixed reference) does no work:
+/// booked directly (`P_u = eᵀΔu = 0`), decomposition_failed without tank_limit, status
+/// constrained, and the tank keeps its 0.11 J exactly (nothing dissipated, nothing drawn).
 #[test]
-fn a_push_at_rest_on_a_dry_tank_reports_tank_limit() {
+fn a_push_at_rest_on_a_dry_tank_books_the_correction_directly() {
     let mut ctrl = Controller::new(model(), tiny_tank(), &[egg([0.0, 0.1, 0.0])]).unwrap();
     let mut r = hold_start();
     r.position.y -= 0.01;
@@ -989,12 +994,43 @@ fn a_push_at_rest_on_a_dry_tank_reports_tank_limit() {
         reference: r,
     });
     check_command(&ctrl, &cmd, "500 N at rest");
-    assert_eq!(cmd.record.status, StepStatus::Constrained);
+    let r = &cmd.record;
+    assert_eq!(r.status, StepStatus::Constrained);
     assert!(
-        cmd.record.flags.contains(StepFlag::TankLimit),
+        r.flags.contains(StepFlag::DecompositionFailed) && !r.flags.contains(StepFlag::TankLimit),
         "{}",
-        cmd.record.flags
+        r.flags
     );
+    assert!(r.du.norm() > 100.0, "|Δu| = {}", r.du.norm());
+    assert_eq!((r.p_u, r.p_d, r.p_k), (0.0, 0.0, 0.0));
+    assert_eq!(ctrl.tank_energy(), 0.11);
+}
+
+/// The tool moving away from the egg at 0.3 m/s (fixed reference), the tiny tank, a 500 N
+/// wrench estimate toward the egg: the correction pushes the tool along its motion, so it does
+/// work on the arm, `P_u dt = eᵀΔu dt ≈ 0.3 · |Δu| · 1 ms` ≫ the 0.01 J above δ, and no damping can
+/// produce a force along the motion: tank_limit, the only case in which the clamp holds T at δ.
+#[test]
+fn a_push_along_the_motion_on_a_dry_tank_reports_tank_limit() {
+    let m = model();
+    let mut d = Data::new(&m);
+    compute_all_terms(&m, &mut d, &q0(), &JointVec::zeros());
+    let qd = d.jacobian_inverse * Vec6::new(0.0, -0.3, 0.0, 0.0, 0.0, 0.0);
+    let mut ctrl = Controller::new(m, tiny_tank(), &[egg([0.0, 0.1, 0.0])]).unwrap();
+    let mut r = hold_start();
+    r.position.y -= 0.01;
+    let cmd = ctrl.step(&StepInput {
+        time: 0.0,
+        q: q0(),
+        qd,
+        external: ExternalEstimate::Wrench(Vec6::new(0.0, 500.0, 0.0, 0.0, 0.0, 0.0)),
+        reference: r,
+    });
+    check_command(&ctrl, &cmd, "500 N along the motion");
+    let r = &cmd.record;
+    assert_eq!(r.status, StepStatus::Constrained);
+    assert!(r.flags.contains(StepFlag::TankLimit), "{}", r.flags);
+    assert!(r.tank_balance < 0.1, "balance {}", r.tank_balance);
     assert_eq!(ctrl.tank_energy(), 0.1);
 }
 
