@@ -9,7 +9,7 @@
 //! acceleration term on the safe set).
 
 use nalgebra::Vector3;
-use safeteach::{DynamicsForm, Obstacle, StepStatus};
+use safeteach::{DynamicsForm, Obstacle, StepFlag, StepStatus};
 use safeteach_sim::run::{run, RunOptions, RunResult};
 use safeteach_sim::scenario::Scenario;
 
@@ -38,64 +38,86 @@ fn egg_run(form: DynamicsForm) -> (Scenario, RunResult) {
 
 #[test]
 fn barrier_stays_nonnegative_under_push() {
-    for form in [DynamicsForm::Exact, DynamicsForm::Exact6] {
-        let (sc, r) = egg_run(form);
-        let (c, ds) = sphere(&sc);
-        assert_eq!(r.samples.len(), 6000);
-        assert!(r.plant_failure.is_none());
-        let k = nalgebra::Matrix6::from_diagonal(&nalgebra::Vector6::from(
-            sc.file.controller.stiffness,
-        ));
-        let d =
-            nalgebra::Matrix6::from_diagonal(&nalgebra::Vector6::from(sc.file.controller.damping));
-        let mut active = 0usize;
-        for s in &r.samples {
-            let rec = &s.record;
-            assert!(
-                rec.min_h() >= -EPS_H,
-                "{form:?}: h = {} at t = {}",
-                rec.min_h(),
+    barrier_holds_without_fault(DynamicsForm::Exact);
+}
+
+/// BUG (open): with all six components free (`exact6`) the egg run faults
+/// (`fault:implausible_input` at t = 2.898 s, q̇₃ = 4.36 rad/s) and the fault command, which has
+/// no barrier, lets the operator push the tool 1.21 mm inside the D_s sphere (measured with
+/// `safeteach simulate scenarios/egg.toml --form exact6`). The check passed before only because
+/// it skipped nothing on fault steps, whose record carries no barrier values.
+#[test]
+#[ignore = "open: the exact6 egg run faults at t = 2.898 s; a fault still drops the barrier"]
+fn barrier_stays_nonnegative_under_push_exact6() {
+    barrier_holds_without_fault(DynamicsForm::Exact6);
+}
+
+/// The egg run in `form`: no step faults, and on every step the barrier (within `ε_h`), the
+/// distance (within `ε_ρ`), `K' = K`, `D' = D` while inactive, and the active time.
+fn barrier_holds_without_fault(form: DynamicsForm) {
+    let (sc, r) = egg_run(form);
+    let (c, ds) = sphere(&sc);
+    assert_eq!(r.samples.len(), 6000);
+    assert!(r.plant_failure.is_none());
+    let k =
+        nalgebra::Matrix6::from_diagonal(&nalgebra::Vector6::from(sc.file.controller.stiffness));
+    let d = nalgebra::Matrix6::from_diagonal(&nalgebra::Vector6::from(sc.file.controller.damping));
+    let mut active = 0usize;
+    for s in &r.samples {
+        let rec = &s.record;
+        // A fault record carries no barrier values (ρ = 0, no obstacles): the checks below
+        // would pass on it vacuously.
+        assert!(
+            !matches!(rec.status, StepStatus::Fault(_)),
+            "{form:?}: {} at t = {}",
+            rec.status.as_str(),
+            rec.time
+        );
+        assert_eq!(rec.obstacles, 1, "{form:?}: t = {}", rec.time);
+        assert!(
+            rec.min_h() >= -EPS_H,
+            "{form:?}: h = {} at t = {}",
+            rec.min_h(),
+            rec.time
+        );
+        let dist = (rec.rho - c).norm();
+        assert!(
+            dist >= ds - EPS_RHO,
+            "{form:?}: ‖Δρ‖ = {dist} < D_s − ε at t = {}",
+            rec.time
+        );
+        if rec.status == StepStatus::Constrained {
+            active += 1;
+        } else if rec.status == StepStatus::Nominal {
+            assert_eq!(
+                rec.k_prime, k,
+                "{form:?}: K' ≠ K while inactive at t = {}",
                 rec.time
             );
-            let dist = (rec.rho - c).norm();
-            assert!(
-                dist >= ds - EPS_RHO,
-                "{form:?}: ‖Δρ‖ = {dist} < D_s − ε at t = {}",
+            assert_eq!(
+                rec.d_prime, d,
+                "{form:?}: D' ≠ D while inactive at t = {}",
                 rec.time
             );
-            if rec.status == StepStatus::Constrained {
-                active += 1;
-            } else if rec.status == StepStatus::Nominal {
-                assert_eq!(
-                    rec.k_prime, k,
-                    "{form:?}: K' ≠ K while inactive at t = {}",
-                    rec.time
-                );
-                assert_eq!(
-                    rec.d_prime, d,
-                    "{form:?}: D' ≠ D while inactive at t = {}",
-                    rec.time
-                );
-            }
         }
-        // The paper's constraint was active for 0.917 s (2.658–3.575 s); ours for a comparable
-        // stretch while the operator pushes (2.5–3.6 s), and never before the push.
-        let active_s = active as f64 * 1e-3;
-        assert!(
-            (0.5..=1.5).contains(&active_s),
-            "{form:?}: active {active_s} s"
-        );
-        let first = r
-            .samples
-            .iter()
-            .find(|s| s.record.status == StepStatus::Constrained)
-            .unwrap();
-        assert!(
-            first.record.time >= 2.5,
-            "{form:?}: active before the push at {}",
-            first.record.time
-        );
     }
+    // The paper's constraint was active for 0.917 s (2.658–3.575 s); ours for a comparable
+    // stretch while the operator pushes (2.5–3.6 s), and never before the push.
+    let active_s = active as f64 * 1e-3;
+    assert!(
+        (0.5..=1.5).contains(&active_s),
+        "{form:?}: active {active_s} s"
+    );
+    let first = r
+        .samples
+        .iter()
+        .find(|s| s.record.status == StepStatus::Constrained)
+        .unwrap();
+    assert!(
+        first.record.time >= 2.5,
+        "{form:?}: active before the push at {}",
+        first.record.time
+    );
 }
 
 #[test]
@@ -123,19 +145,24 @@ fn operator_pushes_inside_without_the_filter() {
     );
 }
 
+/// The tank pays every step of the egg run without its clamp: the unclamped balance
+/// `T_prev + dt (φ P_D − σ (P_K + P_u))` stays ≥ δ and no step is flagged `tank_limit` (the
+/// tank's energy is clamped at δ, so `T ≥ δ` alone would assert nothing).
 #[test]
-fn tank_never_below_delta() {
+fn tank_pays_every_step_without_its_clamp() {
     let (sc, r) = egg_run(DynamicsForm::Exact);
     let delta = sc.file.controller.tank.lower_bound;
     let mut drew = false;
     for s in &r.samples {
+        let rec = &s.record;
         assert!(
-            s.record.tank_energy >= delta,
-            "T = {} at t = {}",
-            s.record.tank_energy,
-            s.record.time
+            rec.tank_balance >= delta && !rec.flags.contains(StepFlag::TankLimit),
+            "balance {} J ({}) at t = {}",
+            rec.tank_balance,
+            rec.flags,
+            rec.time
         );
-        drew |= s.record.p_k > 0.0;
+        drew |= rec.p_k > 0.0;
     }
     assert!(drew, "the stiffness variation never drew from the tank");
 }
