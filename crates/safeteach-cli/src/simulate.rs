@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
                   (self-contained).\n\n\
                   Verdicts: safe = the tool never came closer than D_s − 1 mm to an obstacle, \
                   every command finite, no fault; passive = the energy tank never below δ and no \
-                  step flagged tank_limit or decomposition_failed.\n\n\
+                  step flagged tank_limit (the tank could not pay the step's booking).\n\n\
                   Exit status: 0; 1 with --check when a verdict fails; 2 for a bad scenario or \
                   an unwritable output directory.\n\n\
                   Examples:\n  safeteach simulate\n  \
