@@ -8,6 +8,8 @@
 //! `ε_h = (a_br + a_max) dt = 0.023 m/s` (its derivative (40) is bounded below by `−a_br` plus the
 //! acceleration term on the safe set).
 
+mod common;
+use common::egg_variant_run;
 use nalgebra::Vector3;
 use safeteach::{DynamicsForm, Obstacle, StepFlag, StepStatus};
 use safeteach_sim::run::{run, RunOptions, RunResult};
@@ -172,24 +174,11 @@ fn passive_when_operator_releases() {
     // The egg experiment with a fixed reference (a set-point), so that V (52) is a Lyapunov
     // function: after the hand lets go (3.6 s, fully released after its 0.2 s fade) no energy
     // enters and V decreases, up to the integration error of one period.
-    let text = safeteach_sim::scenario::EGG_TOML.replace(
+    let (sc, r) = egg_variant_run(
         "{ time = 6.0, offset = [0.0, 0.3, 0.0], rotation = [0.0, 0.0, 1.5] },",
         "",
+        "egg (set-point)",
     );
-    assert_ne!(
-        text,
-        safeteach_sim::scenario::EGG_TOML,
-        "the reference's moving waypoint was not found"
-    );
-    let sc = Scenario::from_str(&text, "egg (set-point)", None).unwrap();
-    let r = run(
-        &sc,
-        &RunOptions {
-            time_steps: false,
-            ..Default::default()
-        },
-    )
-    .unwrap();
     let release = sc.file.operator.hand.as_ref().unwrap().release;
     let mut prev = f64::INFINITY;
     let mut checked = 0;

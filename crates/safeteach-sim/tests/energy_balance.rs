@@ -20,8 +20,8 @@
 
 use safeteach::{StepFlag, StepStatus};
 use safeteach_dynamics::{forward_kinematics, mass_matrix, Data};
-use safeteach_sim::run::{run, RunOptions};
-use safeteach_sim::scenario::{Scenario, EGG_TOML};
+mod common;
+use common::egg_variant_run;
 
 /// What one run's balance gives (J).
 #[derive(Debug)]
@@ -42,21 +42,7 @@ struct Balance {
 }
 
 fn balance(dt: f64) -> Balance {
-    let text = EGG_TOML.replace("dt = 0.001", &format!("dt = {dt}"));
-    assert_eq!(
-        text.matches(&format!("dt = {dt}")).count(),
-        1,
-        "the control period was not found"
-    );
-    let sc = Scenario::from_str(&text, "egg (energy balance)", None).unwrap();
-    let r = run(
-        &sc,
-        &RunOptions {
-            time_steps: false,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let (sc, r) = egg_variant_run("dt = 0.001", &format!("dt = {dt}"), "egg (energy balance)");
     assert!(r.plant_failure.is_none());
     let s = &r.samples;
     assert_eq!(s.len(), (sc.file.duration / dt).round() as usize);

@@ -897,6 +897,27 @@ fn tiny_tank() -> Settings {
     }
 }
 
+/// One step with the tiny tank and the egg at 10 cm: the tool at `q0` moving at `v_y` (m/s)
+/// along y (toward the egg for `v_y > 0`), its reference 1 cm behind it (fixed), and a wrench
+/// estimate of `f_y` (N) toward the egg.
+fn one_step_on_the_tiny_tank(v_y: f64, f_y: f64) -> (Controller<6>, Command<6>) {
+    let m = model();
+    let mut d = Data::new(&m);
+    compute_all_terms(&m, &mut d, &q0(), &JointVec::zeros());
+    let qd = d.jacobian_inverse * Vec6::new(0.0, v_y, 0.0, 0.0, 0.0, 0.0);
+    let mut ctrl = Controller::new(m, tiny_tank(), &[egg([0.0, 0.1, 0.0])]).unwrap();
+    let mut r = hold_start();
+    r.position.y -= 0.01;
+    let cmd = ctrl.step(&StepInput {
+        time: 0.0,
+        q: q0(),
+        qd,
+        external: ExternalEstimate::Wrench(Vec6::new(0.0, f_y, 0.0, 0.0, 0.0, 0.0)),
+        reference: r,
+    });
+    (ctrl, cmd)
+}
+
 /// A tiny tank (T₀ = 0.11 J, δ = 0.1 J, T̄ = 0.2 J) and an operator hammering the tool toward
 /// the egg (150 N, then 45 N, alternating every 50 ms, for 4 s): the stiffenings cost more than
 /// the tank holds, so the steps report the fallbacks — damping_increased where more damping can
@@ -983,16 +1004,7 @@ fn a_tank_that_would_run_dry_never_needs_its_clamp() {
 /// constrained, and the tank keeps its 0.11 J exactly (nothing dissipated, nothing drawn).
 #[test]
 fn a_push_at_rest_on_a_dry_tank_books_the_correction_directly() {
-    let mut ctrl = Controller::new(model(), tiny_tank(), &[egg([0.0, 0.1, 0.0])]).unwrap();
-    let mut r = hold_start();
-    r.position.y -= 0.01;
-    let cmd = ctrl.step(&StepInput {
-        time: 0.0,
-        q: q0(),
-        qd: JointVec::zeros(),
-        external: ExternalEstimate::Wrench(Vec6::new(0.0, 500.0, 0.0, 0.0, 0.0, 0.0)),
-        reference: r,
-    });
+    let (ctrl, cmd) = one_step_on_the_tiny_tank(0.0, 500.0);
     check_command(&ctrl, &cmd, "500 N at rest");
     let r = &cmd.record;
     assert_eq!(r.status, StepStatus::Constrained);
@@ -1012,20 +1024,7 @@ fn a_push_at_rest_on_a_dry_tank_books_the_correction_directly() {
 /// produce a force along the motion: tank_limit, the only case in which the clamp holds T at δ.
 #[test]
 fn a_push_along_the_motion_on_a_dry_tank_reports_tank_limit() {
-    let m = model();
-    let mut d = Data::new(&m);
-    compute_all_terms(&m, &mut d, &q0(), &JointVec::zeros());
-    let qd = d.jacobian_inverse * Vec6::new(0.0, -0.3, 0.0, 0.0, 0.0, 0.0);
-    let mut ctrl = Controller::new(m, tiny_tank(), &[egg([0.0, 0.1, 0.0])]).unwrap();
-    let mut r = hold_start();
-    r.position.y -= 0.01;
-    let cmd = ctrl.step(&StepInput {
-        time: 0.0,
-        q: q0(),
-        qd,
-        external: ExternalEstimate::Wrench(Vec6::new(0.0, 500.0, 0.0, 0.0, 0.0, 0.0)),
-        reference: r,
-    });
+    let (ctrl, cmd) = one_step_on_the_tiny_tank(-0.3, 500.0);
     check_command(&ctrl, &cmd, "500 N along the motion");
     let r = &cmd.record;
     assert_eq!(r.status, StepStatus::Constrained);
@@ -1039,20 +1038,7 @@ fn a_push_along_the_motion_on_a_dry_tank_reports_tank_limit() {
 /// opposes the correction, so damping takes the rest: damping_increased, T ≥ δ, constrained.
 #[test]
 fn a_push_while_moving_on_a_dry_tank_increases_the_damping() {
-    let m = model();
-    let mut d = Data::new(&m);
-    compute_all_terms(&m, &mut d, &q0(), &JointVec::zeros());
-    let qd = d.jacobian_inverse * Vec6::new(0.0, 0.3, 0.0, 0.0, 0.0, 0.0);
-    let mut ctrl = Controller::new(m, tiny_tank(), &[egg([0.0, 0.1, 0.0])]).unwrap();
-    let mut r = hold_start();
-    r.position.y -= 0.01;
-    let cmd = ctrl.step(&StepInput {
-        time: 0.0,
-        q: q0(),
-        qd,
-        external: ExternalEstimate::Wrench(Vec6::new(0.0, 60.0, 0.0, 0.0, 0.0, 0.0)),
-        reference: r,
-    });
+    let (ctrl, cmd) = one_step_on_the_tiny_tank(0.3, 60.0);
     check_command(&ctrl, &cmd, "60 N while moving");
     assert_eq!(cmd.record.status, StepStatus::Constrained);
     assert!(
