@@ -99,7 +99,7 @@ pub struct StepRecord {
     pub tank_phi: f64,
     /// `σ`.
     pub tank_sigma: f64,
-    /// `P_D` (58) (W).
+    /// `P_D = ½ eᵀ D' e` (58) on the relative velocity `e = ξ̇ − ξ̇_d` (W).
     pub p_d: f64,
     /// `P_K` (59) (W).
     pub p_k: f64,
