@@ -1,0 +1,209 @@
+//! Singular and near-singular Jacobians.
+
+use super::helpers::*;
+
+/// One state sweep `q(t) = q_a + (q_b − q_a) t/T` (q̇ consistent) through a singularity of
+/// panda6: every command safe, the status and flags follow the condition number of J, and the
+/// status is normal again once past it.
+fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<JointVec<6>>) {
+    let s = Settings::default();
+    let (fault_above, flag_above) = (
+        s.max_jacobian_condition,
+        s.max_jacobian_condition.min(1e4) * 0.1,
+    );
+    let mut ctrl = Controller::new(model(), s, &[egg([0.0, 0.1, 0.0])]).unwrap();
+    let steps = 1000;
+    let qd = (qb - qa) / (steps as f64 * DT);
+    let (mut faults, mut ill, mut worst) = (0, 0, 0.0f64);
+    let mut inputs: Vec<JointVec<6>> = (0..=steps)
+        .map(|k| qa + (qb - qa) * (k as f64 / steps as f64))
+        .collect();
+    if let Some(q) = exact {
+        inputs.insert(steps / 2, q);
+    }
+    for (k, q) in inputs.iter().enumerate() {
+        let inp = StepInput {
+            time: k as f64 * DT,
+            q: *q,
+            qd,
+            external: ExternalEstimate::JointTorque(JointVec::repeat(0.5)),
+            reference: hold_start(),
+        };
+        let cmd = ctrl.step(&inp);
+        let what = format!("{name}: step {k}, q = {:?}", q.as_slice());
+        check_command(&ctrl, &cmd, &what);
+        let r = &cmd.record;
+        let cond = ctrl.data().jacobian_condition;
+        worst = worst.max(cond);
+        if cond > fault_above {
+            assert_eq!(
+                r.status,
+                StepStatus::Fault(FaultReason::SingularJacobian),
+                "{what}: cond {cond:e}"
+            );
+            faults += 1;
+        } else {
+            assert!(
+                !is_fault(r.status),
+                "{what}: {} at cond {cond:e}",
+                r.status.as_str()
+            );
+            assert_eq!(
+                r.flags.contains(StepFlag::IllConditioned),
+                cond > flag_above,
+                "{what}: cond {cond:e}, flags {}",
+                r.flags
+            );
+            if cond > flag_above {
+                ill += 1;
+            }
+            assert!(r.h[0].is_finite() && r.kd.iter().all(|x| x.is_finite()));
+        }
+    }
+    println!("{name}: max cond {worst:.2e}, {faults} faults, {ill} ill-conditioned steps");
+    assert!(
+        faults > 0 && ill > 0,
+        "{name}: the sweep missed the singularity"
+    );
+    // Past the singularity: normal again, and back at the start pose too.
+    let back = ctrl.step(&StepInput {
+        time: (inputs.len() + 1) as f64 * DT,
+        q: q0(),
+        qd: JointVec::zeros(),
+        external: ExternalEstimate::JointTorque(JointVec::zeros()),
+        reference: hold_start(),
+    });
+    assert!(!is_fault(back.record.status), "{name}: no recovery");
+}
+
+/// panda6's singularities within its joint limits (cond(J) found by sweeping each joint from
+/// the start pose): q2 = 0 (joints 1 and 3 aligned: rank 5, cond = ∞ exactly at 0), q5 = ±π/2
+/// (the wrist, cond 6·10⁸: with joint 7 locked, joint 6's axis then lines up with joint 4's
+/// offset) and q4 ≈ −0.468 (the elbow stretched to where the wrist centre lines up with the
+/// shoulder, cond 3.4·10⁴). q5 = 0 is *not* singular for panda6 (cond 15).
+#[test]
+fn state_sweeps_through_the_singularities_fault_or_flag_and_recover() {
+    let q = q0();
+    let with = |i: usize, v: f64| {
+        let mut x = q;
+        x[i] = v;
+        x
+    };
+    sweep_through(
+        "q2 through 0 (joints 1 and 3 aligned)",
+        with(1, -0.3),
+        with(1, 0.3),
+        Some(with(1, 0.0)),
+    );
+    sweep_through(
+        "q5 through π/2 (wrist)",
+        with(4, std::f64::consts::FRAC_PI_2 - 0.3),
+        with(4, std::f64::consts::FRAC_PI_2 + 0.3),
+        Some(with(4, std::f64::consts::FRAC_PI_2)),
+    );
+    sweep_through(
+        "q4 through −0.468 (stretched elbow)",
+        with(3, -0.9),
+        with(3, -0.2),
+        None,
+    );
+    // q5 = 0 is regular on panda6.
+    let mut ctrl = Controller::new(model(), Settings::default(), &[]).unwrap();
+    let mut x = q;
+    x[4] = 0.0;
+    let c = ctrl.step(&StepInput {
+        time: 0.0,
+        q: x,
+        qd: JointVec::zeros(),
+        external: ExternalEstimate::JointTorque(JointVec::zeros()),
+        reference: hold_start(),
+    });
+    assert!(!is_fault(c.record.status) && !c.record.flags.contains(StepFlag::IllConditioned));
+}
+
+/// Closed loop: the reference is driven 0.8 m up, out of reach, over 2 s; the impedance
+/// stretches the arm into the elbow singularity: ILL_CONDITIONED, then Fault(SingularJacobian)
+/// with the safe command (gravity compensation + joint damping, finite, within the limits).
+/// The safe command holds the arm where it is: it stays in the fault even after the reference
+/// has come back (open finding: the fault does not lead out of the singularity by itself). The
+/// operator then pulls the tool back toward the start (hand-guiding, which the fault's
+/// gravity compensation allows): the controller recovers and holds the start again.
+#[test]
+fn closed_loop_into_the_stretched_arm_singularity_faults_safely_and_recovers_by_hand() {
+    let m = model();
+    let (p0, r0) = tool_pose(&m, &q0());
+    let mut ctrl = Controller::new(m, Settings::default(), &[]).unwrap();
+    let up = Vector3::new(0.0, 0.0, 0.8);
+    let reference = move |t: f64| {
+        let s = if t < 2.0 {
+            t / 2.0
+        } else if t < 4.0 {
+            1.0
+        } else if t < 6.0 {
+            (6.0 - t) / 2.0
+        } else {
+            0.0
+        };
+        Reference {
+            position: p0 + up * s,
+            orientation: r0,
+            twist: Vec6::zeros(),
+        }
+    };
+    // The operator grasps the tool at 7 s and pulls it to the start for 2 s.
+    let hand = move |t: f64, rho: &Vector3<f64>, v: &Vector3<f64>| {
+        if (7.0..9.0).contains(&t) {
+            let f = (p0 - rho) * 150.0 - v * 30.0;
+            f * (40.0 / f.norm().max(40.0))
+        } else {
+            Vector3::zeros()
+        }
+    };
+    let mut first_ill = None;
+    let mut first_fault = None;
+    let mut stuck_at_6_9 = true;
+    let mut statuses = Vec::new();
+    let mut last = None;
+    closed_loop(
+        &mut ctrl,
+        q0(),
+        12000,
+        reference,
+        hand,
+        |_, _| {},
+        |k, cmd, ctrl| {
+            check_command(ctrl, cmd, &format!("step {k}"));
+            let r = &cmd.record;
+            if r.flags.contains(StepFlag::IllConditioned) && first_ill.is_none() {
+                first_ill = Some(k);
+            }
+            if r.status == StepStatus::Fault(FaultReason::SingularJacobian) && first_fault.is_none()
+            {
+                first_fault = Some(k);
+            }
+            if (6000..6900).contains(&k) && !is_fault(r.status) {
+                stuck_at_6_9 = false;
+            }
+            statuses.push(r.status);
+            last = Some(*r);
+        },
+    );
+    let (ill, fault) = (
+        first_ill.expect("never ill"),
+        first_fault.expect("never faulted"),
+    );
+    assert!(ill < fault, "ill-conditioned at {ill}, fault at {fault}");
+    println!("ill-conditioned from step {ill}, fault from step {fault}");
+    // Documented behaviour (open finding): still in the fault after the reference came back.
+    assert!(
+        stuck_at_6_9,
+        "the safe command left the singularity by itself"
+    );
+    // Recovery by hand: normal for the last 2 s, back at the start.
+    assert!(statuses[10000..].iter().all(|s| !is_fault(*s)));
+    let last = last.unwrap();
+    let err = (last.rho - p0).norm();
+    assert!(err < 0.01, "tool {err} m from the start at the end");
+}
+
+// ---------------------------------------------------------------------------------------------
