@@ -736,7 +736,15 @@ impl Scenario {
                 ));
             }
         }
-        finite(&src, "sensors.bias", &[s.bias])?;
+        finite(&src, "sensors.bias", &s.bias.values())?;
+        if let Some(b) = s.noise_bound {
+            if !(b.is_finite() && b >= 0.0) {
+                return Err(inv(
+                    "sensors.noise_bound",
+                    format!("must be finite and ≥ 0, got {b}"),
+                ));
+            }
+        }
         if s.delay_steps > MAX_DELAY {
             return Err(inv(
                 "sensors.delay_steps",

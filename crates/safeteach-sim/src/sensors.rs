@@ -3,6 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use safeteach::PerJoint;
 use safeteach_dynamics::JointVec;
 use serde::{Deserialize, Serialize};
 
@@ -12,8 +13,14 @@ use serde::{Deserialize, Serialize};
 pub struct SensorSettings {
     /// Standard deviation of white Gaussian noise on each joint's estimate (Nm).
     pub noise_std: f64,
-    /// Constant bias added to every joint's estimate (Nm).
-    pub bias: f64,
+    /// Bound on each noise sample (Nm): every sample is clamped to `±noise_bound`, so that the
+    /// estimate's error is bounded (`|bias| + noise_bound` before filter and delay) and a declared
+    /// `controller.external_torque_error` can cover it. Absent: unbounded Gaussian noise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_bound: Option<f64>,
+    /// Constant bias added to each joint's estimate (Nm): one number for every joint, or one per
+    /// joint.
+    pub bias: PerJoint,
     /// Cut-off of a first-order low-pass filter (Hz); 0 = off.
     pub lowpass_hz: f64,
     /// Delay in control periods.
@@ -74,11 +81,12 @@ impl<const N: usize> TorqueSensor<N> {
         } else {
             delayed
         };
-        let (bias, std) = (s.bias, s.noise_std);
-        let mut noisy = out.add_scalar(bias);
+        let std = s.noise_std;
+        let mut noisy = out + JointVec::<N>::from_fn(|i, _| s.bias.get(i));
         if std > 0.0 {
+            let bound = s.noise_bound.unwrap_or(f64::INFINITY);
             for i in 0..N {
-                noisy[i] += std * self.gaussian();
+                noisy[i] += (std * self.gaussian()).clamp(-bound, bound);
             }
         }
         noisy
@@ -106,5 +114,53 @@ mod tests {
             .map(|k| d.measure(&JointVec::<2>::new(k as f64, 0.0))[0])
             .collect();
         assert_eq!(seq, vec![0.0, 0.0, 0.0, 1.0, 2.0]);
+    }
+
+    /// With a bound, every sample of the noise stays within it, and the samples are the
+    /// unbounded ones clamped (the same draws).
+    #[test]
+    fn noise_bound_clamps_the_same_draws() {
+        let x = JointVec::<2>::zeros();
+        let make = |noise_bound| {
+            TorqueSensor::<2>::new(
+                SensorSettings {
+                    noise_std: 0.5,
+                    noise_bound,
+                    ..Default::default()
+                },
+                1e-3,
+                7,
+            )
+        };
+        let (mut free, mut bounded) = (make(None), make(Some(0.2)));
+        let mut clamped = 0;
+        for _ in 0..1000 {
+            let (a, b) = (free.measure(&x), bounded.measure(&x));
+            for i in 0..2 {
+                assert_eq!(b[i], a[i].clamp(-0.2, 0.2));
+                clamped += usize::from(a[i].abs() > 0.2);
+            }
+        }
+        // P(|N(0, 0.5²)| > 0.2) ≈ 0.69: most of the 2000 samples are clamped.
+        assert!(clamped > 1000, "{clamped}");
+    }
+
+    #[test]
+    fn bias_is_per_joint_and_a_scalar_means_every_joint() {
+        let x = JointVec::<2>::new(1.0, -2.0);
+        let sensor = |bias| {
+            TorqueSensor::<2>::new(
+                SensorSettings {
+                    bias,
+                    ..Default::default()
+                },
+                1e-3,
+                1,
+            )
+        };
+        let each = PerJoint::Each([0.25, -0.5, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(sensor(each).measure(&x), JointVec::<2>::new(1.25, -2.5));
+        let all = PerJoint::All(0.25);
+        assert_eq!(sensor(all).measure(&x), JointVec::<2>::new(1.25, -1.75));
     }
 }

@@ -15,6 +15,7 @@
 //! A stage that fails returns a [`FaultReason`] and the step sends the safe command instead
 //! (`fault`); either way `finish` adds the torque-rate and effort-limit flags.
 
+use crate::barrier::robust::tighten;
 use crate::barrier::sphere::sphere_row;
 use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
@@ -108,6 +109,8 @@ pub struct Controller<const N: usize> {
     qp: QpWorkspace<6, QP_CAPACITY>,
     rows_a: [Vec6; QP_CAPACITY],
     rows_b: [f64; QP_CAPACITY],
+    /// `δ_j` of `external_torque_error`, per joint (Nm).
+    torque_error: [f64; 6],
     tank: Tank,
     k_prime_prev: Mat6,
     k_c: f64,
@@ -146,6 +149,7 @@ impl<const N: usize> Controller<N> {
             data: Data::new(&model),
             model,
             tank: Tank::new(&settings.tank),
+            torque_error: settings.external_torque_error.values(),
             settings,
             k,
             d,
@@ -306,8 +310,9 @@ impl<const N: usize> Controller<N> {
     }
 
     /// Stage 4, the barrier rows (42)–(44): one row `a u ≤ b` per obstacle, from the tool
-    /// acceleration that the dynamics form predicts ([`BarrierState::new`]); flags the
-    /// boundary, an unsafe state (`h < 0`) and a start outside the safe set.
+    /// acceleration that the dynamics form predicts ([`BarrierState::new`]), tightened by the
+    /// worst case of the declared external-torque error (`barrier/robust.rs`; unchanged when it
+    /// is 0); flags the boundary, an unsafe state (`h < 0`) and a start outside the safe set.
     fn rows(&mut self) {
         let s = &self.settings;
         let st = &mut self.state;
@@ -315,9 +320,10 @@ impl<const N: usize> Controller<N> {
         let rec = &mut st.rec;
         rec.obstacles = self.obstacles.len();
         for (i, o) in self.obstacles.iter().enumerate() {
-            let row = match o {
+            let mut row = match o {
                 Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &bs),
             };
+            tighten(&mut row, &bs, &self.torque_error);
             self.rows_a[i] = row.a;
             self.rows_b[i] = row.b;
             rec.h[i] = row.h;

@@ -39,7 +39,7 @@ mod variation;
 
 pub use controller::{Controller, MAX_OBSTACLES, QP_CAPACITY};
 pub use error::{ControllerError, UnknownName};
-pub use settings::{DynamicsForm, Obstacle, Settings, Sphere, TankSettings};
+pub use settings::{DynamicsForm, Obstacle, PerJoint, Settings, Sphere, TankSettings};
 pub use status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};
 

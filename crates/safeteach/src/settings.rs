@@ -54,6 +54,70 @@ impl DynamicsForm {
 
 crate::status::named!(DynamicsForm, "dynamics form");
 
+/// One value for every joint, or one value per joint. In a scenario file: a number, or an array of
+/// six numbers.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged, try_from = "PerJointRaw")]
+pub enum PerJoint {
+    /// The same value for every joint.
+    All(f64),
+    /// One value per joint, base to tool.
+    Each([f64; 6]),
+}
+
+impl Default for PerJoint {
+    fn default() -> Self {
+        PerJoint::All(0.0)
+    }
+}
+
+impl PerJoint {
+    /// The value of joint `j` (0-based); `All` gives the same value for any `j`, `Each` 0 beyond
+    /// the sixth joint.
+    pub fn get(&self, j: usize) -> f64 {
+        match self {
+            PerJoint::All(x) => *x,
+            PerJoint::Each(v) => v.get(j).copied().unwrap_or(0.0),
+        }
+    }
+
+    /// The six values.
+    pub fn values(&self) -> [f64; 6] {
+        std::array::from_fn(|j| self.get(j))
+    }
+
+    /// Whether every value is 0.
+    pub fn is_zero(&self) -> bool {
+        self.values().iter().all(|x| *x == 0.0)
+    }
+}
+
+/// What a scenario file may hold for a [`PerJoint`]: a number or an array.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum PerJointRaw {
+    One(f64),
+    Many(Vec<f64>),
+}
+
+impl TryFrom<PerJointRaw> for PerJoint {
+    type Error = String;
+    fn try_from(raw: PerJointRaw) -> Result<Self, String> {
+        match raw {
+            PerJointRaw::One(x) => Ok(PerJoint::All(x)),
+            PerJointRaw::Many(v) if v.len() == 1 => Ok(PerJoint::All(v[0])),
+            PerJointRaw::Many(v) => <[f64; 6]>::try_from(v.as_slice())
+                .map(PerJoint::Each)
+                .map_err(|_| {
+                    format!(
+                        "expected one number or 6 (one per joint), got {} values: {v:?}",
+                        v.len()
+                    )
+                }),
+        }
+    }
+}
+
 /// The energy tank of eqs. (8)–(10).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -126,6 +190,14 @@ pub struct Settings {
     /// A reference twist faster than this `[m/s, rad/s]` is an implausible input (fault); twice
     /// the Panda's Cartesian limits by default.
     pub max_reference_speed: [f64; 2],
+    /// Bound `δ_j` on the error of the external-torque estimate, `|τ̂_ext,j − τ_ext,j| ≤ δ_j`
+    /// (Nm; one value for all joints or one per joint). Every barrier row is tightened by the
+    /// worst case of this error (`docs/math.md`, "Robust margin"). 0, the default, is the paper's
+    /// assumption of an exact estimate; about 0.5 Nm per joint covers the offsets of a Franka's
+    /// estimate at rest (`docs/math.md`). Not written when 0 (files written before it existed
+    /// stay the same).
+    #[serde(skip_serializing_if = "PerJoint::is_zero")]
+    pub external_torque_error: PerJoint,
 }
 
 impl Default for Settings {
@@ -152,6 +224,7 @@ impl Default for Settings {
             max_external_factor: 10.0,
             max_reference_distance: 1.0,
             max_reference_speed: [3.4, 5.0],
+            external_torque_error: PerJoint::All(0.0),
         }
     }
 }
@@ -269,6 +342,15 @@ impl Settings {
         positive("max_reference_distance", self.max_reference_distance)?;
         positive("max_reference_speed[0]", self.max_reference_speed[0])?;
         positive("max_reference_speed[1]", self.max_reference_speed[1])?;
+        for (j, v) in self.external_torque_error.values().iter().enumerate() {
+            if !(v.is_finite() && *v >= 0.0) {
+                return Err(invalid(
+                    &format!("external_torque_error[{j}]"),
+                    v,
+                    "a bound on |τ̂_ext − τ_ext| (Nm) must be finite and ≥ 0",
+                ));
+            }
+        }
         if !(self.max_jacobian_condition.is_finite() && self.max_jacobian_condition > 1.0) {
             return Err(invalid(
                 "max_jacobian_condition",
@@ -354,5 +436,47 @@ mod tests {
             e.to_string(),
             "unknown dynamics form `exact7`; expected one of: exact, exact6, paper, kinematic"
         );
+    }
+
+    #[derive(Deserialize)]
+    struct Holder {
+        e: PerJoint,
+    }
+
+    fn parse(text: &str) -> Result<PerJoint, String> {
+        toml::from_str::<Holder>(text)
+            .map(|h| h.e)
+            .map_err(|e| e.to_string())
+    }
+
+    /// A number means every joint, an array one value per joint; other lengths are errors that
+    /// say what was given.
+    #[test]
+    fn per_joint_takes_a_scalar_or_six_values() {
+        assert_eq!(parse("e = 0.5"), Ok(PerJoint::All(0.5)));
+        assert_eq!(parse("e = 1"), Ok(PerJoint::All(1.0)));
+        let six = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
+        assert_eq!(
+            parse("e = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]"),
+            Ok(PerJoint::Each(six))
+        );
+        assert_eq!(PerJoint::Each(six).get(2), 0.3);
+        assert_eq!(PerJoint::All(0.7).values(), [0.7; 6]);
+        let e = parse("e = [0.1, 0.2]").unwrap_err();
+        assert!(e.contains("got 2 values"), "{e}");
+    }
+
+    #[test]
+    fn external_torque_error_is_validated_per_joint() {
+        let mut s = Settings::default();
+        assert!(s.external_torque_error.is_zero());
+        s.external_torque_error = PerJoint::Each([0.5, 0.5, -0.1, 0.5, 0.5, 0.5]);
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("external_torque_error[2]") && e.contains("-0.1"), "{e}");
+        s.external_torque_error = PerJoint::All(f64::NAN);
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("external_torque_error[0]") && e.contains("NaN"), "{e}");
+        s.external_torque_error = PerJoint::All(0.5);
+        assert!(s.validate().is_ok());
     }
 }

@@ -27,7 +27,7 @@
 //! | `trajectory_end_rotation` | rad (vector) | added to the last waypoint's rotation vector |
 //! | `q0_perturbation` | rad | added to each joint of `robot.q0` (drawn per joint) |
 //! | `noise_std` | Nm | `sensors.noise_std` |
-//! | `bias` | Nm | `sensors.bias` |
+//! | `bias` | Nm | `sensors.bias`, drawn per joint (columns `bias_1`…`bias_6`) |
 //! | `lowpass_hz` | Hz | `sensors.lowpass_hz` (0 = off) |
 //! | `delay_steps` | control periods (integer) | `sensors.delay_steps` |
 //! | `mass_scale_percent` | % | plant link `i`'s mass and inertia × (1 + p_i/100), drawn per link |
@@ -385,7 +385,23 @@ pub(crate) const KEYS: [Key; 17] = [
     number("noise_std", 12, NONNEG, Needs::Nothing, |f, x| {
         f.sensors.noise_std = x
     }),
-    number("bias", 13, ANY, Needs::Nothing, |f, x| f.sensors.bias = x),
+    // Six draws from the key's stream, joint 1 first (joint 1 is the one value the key drew when
+    // the bias was one number for all joints; joints 2–6 are new draws).
+    Key {
+        name: "bias",
+        stream: 13,
+        kind: ANY,
+        needs: Needs::Nothing,
+        columns: per_joint,
+        apply: Apply::Draws(|d, f| {
+            let mut b = [0.0; 6];
+            for x in &mut b {
+                *x = d.number()?;
+            }
+            f.sensors.bias = safeteach::PerJoint::Each(b);
+            Ok(())
+        }),
+    },
     number("lowpass_hz", 14, NONNEG, Needs::Nothing, |f, x| {
         f.sensors.lowpass_hz = x
     }),

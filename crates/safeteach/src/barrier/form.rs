@@ -6,6 +6,10 @@
 //! - paper: `v̇ = Γ f − Φ v` with `Γ = (M_ξ⁻¹)[0:3,0:3]` (36), `Φ = (M_ξ⁻¹ C_ξ)[0:3,0:3]` (35);
 //! - kinematic: a point mass, `v̇ = f / m_k` (`W = [I₃/m_k, 0]`, `c = 0`), which ignores the
 //!   robot's dynamics like the kinematic barriers the paper contrasts itself with.
+//!
+//! Whatever the form, the state also holds the true dynamics' map from an error of the
+//! external-torque estimate to the tool's linear acceleration, `(M_ξ⁻¹ J⁻ᵀ)[0:3, :] = (J M⁻¹)[0:3, :]`
+//! (from (16) and (17)), which the robust margin of every row is built on (`robust.rs`).
 
 use crate::settings::DynamicsForm;
 use nalgebra::{Matrix3, SMatrix, Vector3};
@@ -28,6 +32,10 @@ pub struct BarrierState {
     pub phi_v: Vector3<f64>,
     /// Nominal control `k^d` (22); its moments enter `b` in the exact form.
     pub kd: Vec6,
+    /// `P = (M_ξ⁻¹ J⁻ᵀ)[0:3, :] = (J M⁻¹)[0:3, :]` (m/s² per Nm), the change of the tool's true
+    /// linear acceleration per Nm of joint torque that the arm feels but the command does not
+    /// expect, in every form (the true dynamics (11), (17)). Columns beyond the arm's joints are 0.
+    pub lin_per_torque: SMatrix<f64, 3, 6>,
 }
 
 impl BarrierState {
@@ -64,6 +72,11 @@ impl BarrierState {
                 Vector3::new(m[0], m[1], m[2]),
             )
         };
+        // F̂_ext = J⁻ᵀ τ̂_ext: an error e of τ̂_ext is an error J⁻ᵀ e of the wrench, which moves
+        // the tool by M_ξ⁻¹ J⁻ᵀ e (17).
+        let p = data.mxi_inv.fixed_rows::<3>(0) * data.jacobian_inverse.transpose();
+        let lin_per_torque =
+            SMatrix::<f64, 3, 6>::from_fn(|i, j| if j < N { p[(i, j)] } else { 0.0 });
         Self {
             rho: data.o_t_ee.translation.vector,
             v,
@@ -71,6 +84,7 @@ impl BarrierState {
             c,
             phi_v,
             kd,
+            lin_per_torque,
         }
     }
 

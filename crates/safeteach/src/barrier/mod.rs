@@ -3,10 +3,12 @@
 //! prediction of the tool acceleration that each dynamics form makes for the rows.
 
 mod form;
+pub mod robust;
 pub mod sphere;
 
 pub use form::BarrierState;
 
+use nalgebra::Vector3;
 use safeteach_dynamics::Vec6;
 
 /// One constraint row of the QP and the barrier quantities behind it.
@@ -24,4 +26,11 @@ pub struct BarrierRow {
     pub b: f64,
     /// The tool is at or inside the safety distance (the barrier's square root is clamped).
     pub at_boundary: bool,
+    /// The row's coefficient on the tool's linear acceleration: `b − a u` changes by
+    /// `c_v̇ᵀ δv̇` when the true `v̇` differs from the prediction by `δv̇` (m; `Δρ` for a sphere,
+    /// the row being (41) multiplied by `‖Δρ‖`). The robust margin is built on it (`robust.rs`).
+    pub vdot_coefficient: Vector3<f64>,
+    /// The robust margin subtracted from `b` for the error of the external-torque estimate
+    /// (`robust.rs`); 0 without a declared error.
+    pub robust_margin: f64,
 }
