@@ -29,9 +29,14 @@ fn the_step_allocates_nothing() {
         std::hint::black_box(vec![1u8; 8]);
     });
     assert_eq!(probe.count_total, 1, "counting allocator not installed");
-    for form in DynamicsForm::ALL {
+    // Every form, without and with the robust margin of the external-torque estimate.
+    let cases = DynamicsForm::ALL
+        .into_iter()
+        .flat_map(|f| [(f, 0.0), (f, 0.5)]);
+    for (form, delta) in cases {
         let settings = Settings {
             form,
+            external_torque_error: PerJoint::All(delta),
             tank: TankSettings {
                 initial_energy: 0.2,
                 upper_bound: 0.5,
@@ -79,7 +84,7 @@ fn the_step_allocates_nothing() {
             });
             assert_eq!(
                 info.count_total, 0,
-                "{form:?}: the step allocated at t = {}",
+                "{form:?}, δ = {delta}: the step allocated at t = {}",
                 inp.time
             );
             statuses.insert(cmd.unwrap().record.status.as_str());
