@@ -75,7 +75,9 @@ fn drawn_scenario_written_to_toml_replays_identically() {
     assert_eq!(drawn.seed, seed);
     assert!(drawn.sweep.is_none());
     assert!(
-        drawn.sensors.noise_std > 0.0 || drawn.sensors.delay_steps > 0 || !drawn.sensors.bias.is_zero()
+        drawn.sensors.noise_std > 0.0
+            || drawn.sensors.delay_steps > 0
+            || !drawn.sensors.bias.is_zero()
     );
     let text = toml::to_string(&drawn).expect("serialise");
     let reread: ScenarioFile = toml::from_str(&text).expect("re-read");

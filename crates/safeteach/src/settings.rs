@@ -472,10 +472,16 @@ mod tests {
         assert!(s.external_torque_error.is_zero());
         s.external_torque_error = PerJoint::Each([0.5, 0.5, -0.1, 0.5, 0.5, 0.5]);
         let e = s.validate().unwrap_err().to_string();
-        assert!(e.contains("external_torque_error[2]") && e.contains("-0.1"), "{e}");
+        assert!(
+            e.contains("external_torque_error[2]") && e.contains("-0.1"),
+            "{e}"
+        );
         s.external_torque_error = PerJoint::All(f64::NAN);
         let e = s.validate().unwrap_err().to_string();
-        assert!(e.contains("external_torque_error[0]") && e.contains("NaN"), "{e}");
+        assert!(
+            e.contains("external_torque_error[0]") && e.contains("NaN"),
+            "{e}"
+        );
         s.external_torque_error = PerJoint::All(0.5);
         assert!(s.validate().is_ok());
     }
