@@ -1,5 +1,6 @@
 //! The external-torque estimate `τ̂_ext` seen by the controller, from the true external torque:
-//! `τ̂ = lowpass(delay(τ)) + bias + noise`, each stage optional (default: exact).
+//! `τ̂ = lowpass(delay(τ)) + bias + noise`, each stage optional (default: exact); the bias is one
+//! value per joint (or one for all), the noise white Gaussian, optionally clamped to `±noise_bound`.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

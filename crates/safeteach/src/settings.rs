@@ -191,7 +191,8 @@ pub struct Settings {
     /// the Panda's Cartesian limits by default.
     pub max_reference_speed: [f64; 2],
     /// Bound `δ_j` on the error of the external-torque estimate, `|τ̂_ext,j − τ_ext,j| ≤ δ_j`
-    /// (Nm; one value for all joints or one per joint). Every barrier row is tightened by the
+    /// (Nm; one value for all joints or one per joint; with a wrench estimate, a bound on the joint
+    /// torques `Jᵀ (F̂_ext − F_ext)` of its error). Every barrier row is tightened by the
     /// worst case of this error (`docs/math.md`, "Robust margin"). 0, the default, is the paper's
     /// assumption of an exact estimate; about 0.5 Nm per joint covers the offsets of a Franka's
     /// estimate at rest (`docs/math.md`). Not written when 0 (files written before it existed
