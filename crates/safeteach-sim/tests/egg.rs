@@ -67,8 +67,8 @@ fn barrier_holds_without_fault(form: DynamicsForm) {
     let mut active = 0usize;
     for s in &r.samples {
         let rec = &s.record;
-        // A fault record carries no barrier values (ρ = 0, no obstacles): the checks below
-        // would pass on it vacuously.
+        // A fault is unsafe by itself (its command has no barrier; `truth.rs`), whatever the
+        // barrier values that its record keeps.
         assert!(
             !matches!(rec.status, StepStatus::Fault(_)),
             "{form:?}: {} at t = {}",

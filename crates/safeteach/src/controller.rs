@@ -17,7 +17,7 @@
 //! (`fault`); either way `finish` adds the torque-rate and effort-limit flags.
 
 use crate::barrier::robust::tighten;
-use crate::barrier::sphere::sphere_row;
+use crate::barrier::sphere::{barrier_values, sphere_row};
 use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
 use crate::pose_error::pose_error;
@@ -31,8 +31,8 @@ use crate::ControllerError;
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach_dynamics::algorithm::operational_space::ILL_CONDITIONED;
 use safeteach_dynamics::{
-    compute_all_terms, compute_control_terms, forward_kinematics, gravity, Data, JointVec, Mat6,
-    Model, Vec6,
+    compute_all_terms, compute_control_terms, forward_kinematics, forward_kinematics_velocity,
+    gravity, Data, JointVec, Mat6, Model, Vec6,
 };
 
 /// Most obstacles one controller handles (the record has a slot for each).
@@ -470,7 +470,14 @@ impl<const N: usize> Controller<N> {
     /// The safe command of a fault: gravity compensation (when `q` is finite) and joint damping
     /// `−d q̇` (when `q̇` is finite), each joint clamped to its effort limit.
     fn fault(&mut self, input: &StepInput<N>, reason: FaultReason) -> Command<N> {
-        let g = if input.q.iter().all(|x| x.is_finite()) {
+        let q_finite = input.q.iter().all(|x| x.is_finite());
+        if q_finite && input.qd.iter().all(|x| x.is_finite()) {
+            // The record keeps where the tool is and each obstacle's barrier value, so that a
+            // log shows what happened while the fault command (which has no barrier) was sent.
+            forward_kinematics_velocity(&self.model, &mut self.data, &input.q, &input.qd);
+            self.record_barriers();
+        }
+        let g = if q_finite {
             forward_kinematics(&self.model, &mut self.data, &input.q);
             gravity(&self.model, &mut self.data);
             self.data.gravity
@@ -496,6 +503,32 @@ impl<const N: usize> Controller<N> {
         self.state.rec.tank_energy = self.tank.energy();
         self.state.rec.tank_balance = self.tank.energy();
         self.finish(input, tau, tau - g)
+    }
+
+    /// The tool position and, per obstacle, `h` (31), the distance and the margin of the tool
+    /// in `self.data` (forward kinematics with velocity done), with the boundary and unsafe
+    /// flags: the part of stage 4 that a fault record keeps (no rows are built).
+    fn record_barriers(&mut self) {
+        let a_br = self.settings.a_br;
+        let rho = self.data.o_t_ee.translation.vector;
+        let v = self.data.tool_velocity.fixed_rows::<3>(0).into_owned();
+        let rec = &mut self.state.rec;
+        rec.rho = rho;
+        rec.obstacles = self.obstacles.len();
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let (h, d, s) = match o {
+                Obstacle::Sphere(sp) => barrier_values(sp, a_br, &rho, &v),
+            };
+            rec.h[i] = h;
+            rec.distance[i] = d;
+            rec.margin[i] = s;
+            if s <= 0.0 {
+                rec.flags.insert(StepFlag::AtBoundary);
+            }
+            if h < 0.0 {
+                rec.flags.insert(StepFlag::Unsafe);
+            }
+        }
     }
 
     /// The end of every step: the torque-rate and effort-limit flags, and what the next step

@@ -250,3 +250,55 @@ fn lyapunov_decreases_without_obstacle_and_external_force() {
         "V did not converge: {first_v} → {last_v}"
     );
 }
+
+/// A fault record keeps the tool position and each obstacle's distance, margin and barrier
+/// value `h` (31), computed here by another route: the tool velocity as `J q̇` (the tool
+/// Jacobian) instead of the controller's recursive velocity pass, and (31) written out.
+#[test]
+fn a_fault_record_keeps_the_tool_position_and_the_barrier_values() {
+    let m = model();
+    let s = Settings::default();
+    let obstacles = [egg([0.0, 0.08, 0.0]), egg([0.1, 0.0, 0.03])];
+    let mut c = Controller::new(m.clone(), s.clone(), &obstacles).unwrap();
+    // Joint 4 at +0.3 rad: beyond its upper limit (−0.0698 rad) by more than the fault margin.
+    let mut q = q0();
+    q[3] = 0.3;
+    let qd = JointVec::<6>::new(0.1, -0.2, 0.1, 0.3, -0.1, 0.2);
+    let cmd = c.step(&StepInput {
+        time: 0.0,
+        q,
+        qd,
+        external: ExternalEstimate::JointTorque(JointVec::zeros()),
+        reference: hold_start(),
+    });
+    let r = cmd.record;
+    assert_eq!(r.status, StepStatus::Fault(FaultReason::OutsideJointLimits));
+    let mut d = Data::new(&m);
+    forward_kinematics(&m, &mut d, &q);
+    tool_jacobian(&m, &mut d);
+    let rho = d.o_t_ee.translation.vector;
+    let v = (d.jacobian * qd).fixed_rows::<3>(0).into_owned();
+    // The two routes to the same position and velocity differ by round-off of a few products
+    // of O(1) numbers.
+    assert!((r.rho - rho).norm() < 1e-12, "{} vs {}", r.rho, rho);
+    assert_eq!(r.obstacles, obstacles.len());
+    for (i, o) in obstacles.iter().enumerate() {
+        let dr = rho - center(o);
+        let dist = dr.norm();
+        let margin = dist - 0.05;
+        let h = margin.signum() * (2.0 * s.a_br * margin.abs()).sqrt() + dr.dot(&v) / dist;
+        assert!((r.distance[i] - dist).abs() < 1e-12, "obstacle {i}");
+        assert!((r.margin[i] - margin).abs() < 1e-12, "obstacle {i}");
+        // h has a square root of the margin: round-off of 1e-16 m in the margin gives
+        // ~1e-16·a_br/√(2 a_br s) in h, far below this bound for margins of centimetres.
+        assert!(
+            (r.h[i] - h).abs() < 1e-10,
+            "obstacle {i}: {} vs {h}",
+            r.h[i]
+        );
+        assert_eq!(
+            r.flags.contains(StepFlag::Unsafe),
+            r.h[..2].iter().any(|x| *x < 0.0)
+        );
+    }
+}

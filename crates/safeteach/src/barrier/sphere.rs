@@ -57,6 +57,18 @@ pub fn barrier_value(sphere: &Sphere, a_br: f64, rho: &Vector3<f64>, v: &Vector3
     geometry(sphere, a_br, rho, v).h
 }
 
+/// `h` (31) (m/s), the distance `‖Δρ‖` (26) (m) and the margin `‖Δρ‖ − D_s` (m) of the tool at
+/// `rho` moving with `v`: what a record keeps of an obstacle when no row is built (a fault).
+pub fn barrier_values(
+    sphere: &Sphere,
+    a_br: f64,
+    rho: &Vector3<f64>,
+    v: &Vector3<f64>,
+) -> (f64, f64, f64) {
+    let g = geometry(sphere, a_br, rho, v);
+    (g.h, g.d, g.s)
+}
+
 /// `ḣ` (40) predicted by `form` for the control `u` (m/s²).
 pub fn barrier_derivative(
     sphere: &Sphere,
