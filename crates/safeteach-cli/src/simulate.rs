@@ -112,7 +112,7 @@ fn human_summary(s: &Summary, out: &Path, report: &Path, wall: f64) -> String {
         "scenario     {} ({}), form {}, {} steps ({:.3} s)",
         s.scenario.name,
         s.scenario.source,
-        s.form_name(),
+        s.form.as_str(),
         s.steps,
         s.duration_s
     ));

@@ -105,7 +105,7 @@ pub fn render_html(
             format!("{}. ", esc(&s.scenario.description))
         },
         esc(&s.scenario.source),
-        esc(s.form_name()),
+        esc(s.form.as_str()),
         s.seed,
         s.duration_s,
         s.dt_s * 1e3
@@ -357,7 +357,7 @@ fn run_table(h: &mut String, s: &Summary, generated: &str) {
         ("scenario", s.scenario.name.clone()),
         ("scenario file", s.scenario.source.clone()),
         ("description", s.scenario.description.clone()),
-        ("dynamics form", s.form_name().to_string()),
+        ("dynamics form", s.form.as_str().to_string()),
         ("seed", s.seed.to_string()),
         (
             "steps",

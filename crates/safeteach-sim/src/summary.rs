@@ -236,11 +236,6 @@ impl Summary {
         [("safe", &self.safe), ("passive", &self.passive)]
     }
 
-    /// The dynamics form's name, as in the JSON (`exact`, `exact6`, `paper`, `kinematic`).
-    pub fn form_name(&self) -> &'static str {
-        self.form.as_str()
-    }
-
     /// The summary as a JSON value (maps ordered by key, non-finite numbers `null`).
     pub fn to_json(&self) -> Result<serde_json::Value, serde_json::Error> {
         serde_json::to_value(self)

@@ -470,15 +470,17 @@ impl<const N: usize> Controller<N> {
     /// The safe command of a fault: gravity compensation (when `q` is finite) and joint damping
     /// `−d q̇` (when `q̇` is finite), each joint clamped to its effort limit.
     fn fault(&mut self, input: &StepInput<N>, reason: FaultReason) -> Command<N> {
-        let q_finite = input.q.iter().all(|x| x.is_finite());
-        if q_finite && input.qd.iter().all(|x| x.is_finite()) {
-            // The record keeps where the tool is and each obstacle's barrier value, so that a
-            // log shows what happened while the fault command (which has no barrier) was sent.
-            forward_kinematics_velocity(&self.model, &mut self.data, &input.q, &input.qd);
-            self.record_barriers();
-        }
-        let g = if q_finite {
-            forward_kinematics(&self.model, &mut self.data, &input.q);
+        let qd_finite = input.qd.iter().all(|x| x.is_finite());
+        let g = if input.q.iter().all(|x| x.is_finite()) {
+            if qd_finite {
+                // The record keeps where the tool is and each obstacle's barrier value, so that
+                // a log shows what happened while the fault command (no barrier) was sent. The
+                // velocity pass includes the forward kinematics that gravity needs.
+                forward_kinematics_velocity(&self.model, &mut self.data, &input.q, &input.qd);
+                self.record_barriers();
+            } else {
+                forward_kinematics(&self.model, &mut self.data, &input.q);
+            }
             gravity(&self.model, &mut self.data);
             self.data.gravity
         } else {
@@ -489,7 +491,7 @@ impl<const N: usize> Controller<N> {
         } else {
             JointVec::zeros()
         };
-        let damp = if input.qd.iter().all(|x| x.is_finite()) {
+        let damp = if qd_finite {
             -input.qd * self.settings.fault_damping
         } else {
             JointVec::zeros()
