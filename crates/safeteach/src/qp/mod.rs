@@ -76,11 +76,15 @@
 //! This file holds the API types and the entry points; `goldfarb_idnani.rs` the iteration and
 //! its factorisation, `scaling.rs` the power-of-two scaling of data outside the safe range,
 //! `kkt.rs` the conversion of the result (multipliers, KKT residuals, Farkas certificate) back
-//! to the units of the original data.
+//! to the units of the original data, `priority.rs` the two priority levels (hard and safety
+//! rows) with the lexicographic relaxation of a level that cannot hold.
 
 mod goldfarb_idnani;
 mod kkt;
+mod priority;
 mod scaling;
+
+pub use priority::{Prioritized, RELAX_RTOL};
 
 use goldfarb_idnani::{Core, Run};
 use kkt::{finish, finish_infeasible};
