@@ -30,7 +30,7 @@ pub use algorithm::coriolis::coriolis_matrix;
 pub use algorithm::crba::mass_matrix;
 pub use algorithm::jacobian::{jacobian_time_variation, tool_jacobian, tool_jacobian_dot_qd};
 pub use algorithm::kinematics::{forward_kinematics, forward_kinematics_velocity};
-pub use algorithm::operational_space::{operational_space, OperationalSpaceStatus};
+pub use algorithm::operational_space::{damped_inverse, operational_space, OperationalSpaceStatus};
 pub use algorithm::rnea::{coriolis_qd, gravity, inverse_dynamics, nonlinear_effects};
 pub use algorithm::{compute_all_terms, compute_control_terms};
 pub use data::Data;

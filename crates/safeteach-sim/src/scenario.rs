@@ -225,7 +225,9 @@ pub struct ScenarioFile {
     pub description: String,
     /// Simulated time (s).
     pub duration: f64,
-    /// Seed of every random stream.
+    /// Seed of every random stream (a TOML integer, or a string for seeds above 2⁶³ − 1, which
+    /// TOML integers cannot hold).
+    #[serde(with = "seed_format")]
     pub seed: u64,
     /// Allow a start pose inside an obstacle (to test recovery).
     pub allow_unsafe_start: bool,
@@ -814,5 +816,56 @@ impl Scenario {
             friction,
             file,
         })
+    }
+}
+
+/// A `u64` seed in TOML, whose integers are `i64`: written as an integer up to `i64::MAX` and as
+/// a decimal string above; read from either.
+mod seed_format {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &u64, s: S) -> Result<S::Ok, S::Error> {
+        match i64::try_from(*v) {
+            Ok(i) => s.serialize_i64(i),
+            Err(_) => s.serialize_str(&v.to_string()),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Int(u64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Int(n) => Ok(n),
+            Raw::Text(t) => t.parse().map_err(|e| {
+                D::Error::custom(format!("seed {t:?} is not an integer in 0..2^64: {e}"))
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod seed_tests {
+    use super::ScenarioFile;
+
+    /// A sweep's per-run seeds span all of `u64`; a replay file must read back the seed it
+    /// was written with, above `i64::MAX` too (where a TOML integer cannot hold it).
+    #[test]
+    fn seeds_above_the_toml_integer_range_round_trip() {
+        for seed in [0, 1, i64::MAX as u64, i64::MAX as u64 + 1, u64::MAX] {
+            let f = ScenarioFile {
+                seed,
+                ..ScenarioFile::default()
+            };
+            let text = toml::to_string(&f).unwrap();
+            let back: ScenarioFile = toml::from_str(&text).unwrap();
+            assert_eq!(back.seed, seed, "{text}");
+        }
+        let bad = toml::from_str::<ScenarioFile>("seed = \"12x\"").unwrap_err();
+        assert!(bad.to_string().contains("12x"), "{bad}");
     }
 }

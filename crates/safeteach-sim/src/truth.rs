@@ -472,14 +472,14 @@ mod tests {
     #[test]
     fn a_fault_is_not_safe() {
         let mut s = samples(4);
-        s[2].record.status = StepStatus::Fault(FaultReason::ImplausibleInput);
+        s[2].record.status = StepStatus::Fault(FaultReason::Qp);
         // Far from the obstacle, every command finite: unsafe only because of the fault.
         let v = truth(&[0.2; 4], &s).safety();
         assert!(!v.is_safe());
         assert!(matches!(v.failures[..], [Unsafe::Fault(at, _)] if at.step == 2));
         assert_eq!(
             v.reason(),
-            "step at t = 0.002 s ended in status fault:implausible_input"
+            "step at t = 0.002 s ended in status fault:qp"
         );
     }
 

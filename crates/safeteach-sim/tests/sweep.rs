@@ -244,38 +244,3 @@ fn a_key_draws_from_its_own_fixed_stream_of_the_run_seed() {
     let expected: f64 = rng.random_range(0.0..=2.0);
     assert_eq!(drawn.plant.payload.unwrap().mass, expected);
 }
-
-/// The sweep and `simulate` share one definition of safe (`truth::RunTruth::safety`): a run in
-/// which a step faulted is a violation even when the tool stayed outside the sphere. exact6 spins
-/// the wrist into faults in many drawn runs (docs/sweep-results.md), which gives such runs.
-#[test]
-fn a_run_with_a_fault_is_a_violation() {
-    let file = egg_file();
-    let opt = SweepOptions {
-        runs: 12,
-        seed: 20_240_601,
-        forms: vec![DynamicsForm::Exact6],
-        duration: Some(4.0),
-    };
-    let res = sweep(&file, "egg", None, &opt, &|| {}).expect("sweep");
-    let faulted: Vec<_> = res
-        .rows
-        .iter()
-        .filter(|r| safeteach_sim::sweep::status_names(r.statuses).contains("fault:"))
-        .collect();
-    // Counter: the draws must contain faulted runs, or this test proves nothing.
-    assert!(!faulted.is_empty(), "no exact6 run faulted in these draws");
-    for r in &faulted {
-        assert!(
-            r.violation,
-            "run {} faulted ({}) but is not a violation",
-            r.index,
-            safeteach_sim::sweep::status_names(r.statuses)
-        );
-    }
-    // And a faulted run that stayed outside the sphere is among them (the case the definition adds).
-    assert!(
-        faulted.iter().any(|r| r.min_margin >= -1e-3),
-        "every faulted run also intruded: the test does not separate the definitions"
-    );
-}

@@ -2,43 +2,72 @@
 //! stages, each a method below that reads the previous stages' results from the controller's
 //! per-step state (`StepState`) and writes its own:
 //!
-//! 1. `checks`: time stamp, finite input, joint limits, joint speeds;
-//! 2. `dynamics`: kinematics and the operational-space dynamics (11)–(19) at `(q, q̇)`, the
-//!    estimate `F̂_ext`, and the plausibility of the estimate and the reference;
+//! 1. `checks`: finite joint state (the only input defect that drops the filter), time stamp,
+//!    joint limits and speeds (flags);
+//! 2. `dynamics`: kinematics and the operational-space dynamics (11)–(19) at `(q, q̇)` (the
+//!    damped `J⁻¹` near a singularity), the estimate `F̂_ext` (held or clamped when it is not
+//!    plausible) and the reference (the last valid one held when it is not);
 //! 3. `impedance`: pose error and the nominal impedance `k^d` (20)–(22);
-//! 4. `rows`: one barrier row (42)–(44) per obstacle, in the chosen dynamics form;
-//! 5. `qp`: the projection QP (45)–(47), and its fallback when the rows contradict each other;
+//! 4. `rows`: the QP's rows in priority order (`docs/math.md`, "Joint limits in the QP"): the
+//!    hard torque and torque-rate rows, one barrier row (42)–(44) per obstacle in the chosen
+//!    dynamics form, and the joint position and velocity barriers (`barrier/joint.rs`), every
+//!    barrier tightened by the robust margin of the external-torque error;
+//! 5. `qp`: the projection QP (45)–(47) with the two priority levels (`qp/priority.rs`), the
+//!    force corrected first and the moment too only when the force alone cannot meet the rows;
 //! 6. `booking`: the compliance variation (48)–(51) booked with the tank (57)–(67) by the ports
 //!    of the impedance (the correction's power booked directly when no variation can be paid),
 //!    `α` and the Lyapunov function (52)–(54);
 //! 7. `command`: the joint torque (16).
 //!
 //! A stage that fails returns a [`FaultReason`] and the step sends the safe command instead
-//! (`fault`); either way `finish` adds the torque-rate and effort-limit flags.
+//! (`fault`): only a non-finite joint state, a model whose mass matrix has no factor, or a QP or
+//! torque that is not finite get there. Either way `finish` clamps the command to the
+//! torque-rate and effort limits (a last net; the QP's hard rows already hold them) and adds
+//! the flags.
 
+use crate::barrier::joint::JointLimitModel;
 use crate::barrier::robust::tighten;
 use crate::barrier::sphere::{barrier_values, sphere_row};
 use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
 use crate::pose_error::pose_error;
-use crate::qp::{QpStatus, QpWorkspace};
+use crate::qp::{Prioritized, QpStatus, QpWorkspace};
 use crate::settings::{DynamicsForm, Obstacle, Settings};
 use crate::status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
-use crate::step_io::{Command, ExternalEstimate, StepInput, StepRecord, StepTiming};
+use crate::step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};
 use crate::tank::{correction_power, dissipated_power, stiffness_power, Tank, TankUpdate};
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::ControllerError;
 use nalgebra::{UnitQuaternion, Vector3};
+use safeteach_dynamics::algorithm::cholesky::{back_substitute, forward_substitute};
 use safeteach_dynamics::algorithm::operational_space::ILL_CONDITIONED;
 use safeteach_dynamics::{
-    compute_all_terms, compute_control_terms, forward_kinematics, forward_kinematics_velocity,
-    gravity, Data, JointVec, Mat6, Model, Vec6,
+    compute_all_terms, compute_control_terms, damped_inverse, forward_kinematics,
+    forward_kinematics_velocity, gravity, Data, JointMat, JointVec, Mat6, Model,
+    OperationalSpaceStatus, Vec6,
 };
 
 /// Most obstacles one controller handles (the record has a slot for each).
 pub const MAX_OBSTACLES: usize = 8;
-/// Row capacity of the QP (obstacles now; torque limits later).
-pub const QP_CAPACITY: usize = 16;
+/// Beyond this `|q_j|` (rad) the joint state is not a physical arm's: a fault (the only kind of
+/// finite input that drops the barriers).
+pub const MAX_JOINT_POSITION: f64 = 100.0;
+/// Beyond this multiple of a joint's velocity limit the joint state is not a physical arm's.
+pub const MAX_SPEED_FACTOR: f64 = 100.0;
+/// Most joints the limit rows are sized for.
+const MAX_JOINTS: usize = 6;
+/// Row capacity of the QP: two torque rows and two joint-limit rows per joint, and the obstacles.
+pub const QP_CAPACITY: usize = 4 * MAX_JOINTS + MAX_OBSTACLES;
+
+/// The torque-rate and effort limits are applied shrunk by this relative amount, so that the
+/// command as measured afterwards (`|Δτ|/dt` from two rounded torques, `|τ| = |τ_ng + G|`) stays
+/// within the limits themselves: the rounding of a 100 Nm torque is ~1e-14 Nm, the shrink of a
+/// 1 Nm rate step 1e-9 Nm.
+const LIMIT_SHRINK: f64 = 1e-9;
+
+/// A row counts as violated by the QP's result when `a·u − b` exceeds this fraction of
+/// `|b| + ‖a‖‖u‖`: a few hundred roundings of the data's scale, as `qp::FEAS_TOL`.
+const VIOLATION_RTOL: f64 = 1e-9;
 
 /// One candidate booking of `Δu`: a split into `ΔK Δξ − ΔD e` (51), or the nominal `K`, `D`
 /// with `Δu`'s power booked directly; with what the tank would do with it.
@@ -68,6 +97,10 @@ struct StepState {
     xid_ref: Vec6,
     /// `F̂_ext` `[N; Nm]`.
     fext_hat: Vec6,
+    /// `τ̂_ext` as used (Nm; `Jᵀ F̂_ext` for a wrench estimate).
+    tau_hat: [f64; MAX_JOINTS],
+    /// The reference in use (the input's, or the last valid one held).
+    reference: Reference,
     /// Pose error `Δξ` `[m; rad]`.
     dxi: Vec6,
     /// Nominal control `k^d` (22) `[N; Nm]`.
@@ -87,6 +120,12 @@ impl StepState {
             xid: z,
             xid_ref: z,
             fext_hat: z,
+            tau_hat: [0.0; MAX_JOINTS],
+            reference: Reference {
+                position: Vector3::zeros(),
+                orientation: UnitQuaternion::identity(),
+                twist: z,
+            },
             dxi: z,
             kd: z,
             u: z,
@@ -111,16 +150,29 @@ pub struct Controller<const N: usize> {
     k: Mat6,
     d: Mat6,
     obstacles: Vec<Obstacle>,
+    /// The limit rows' data (`None` when `settings.limits.enabled` is false).
+    limits: Option<JointLimitModel<N>>,
     qp: QpWorkspace<6, QP_CAPACITY>,
+    /// The rows in `u` (all six columns), in priority order: hard rows, obstacles, joints.
     rows_a: [Vec6; QP_CAPACITY],
     rows_b: [f64; QP_CAPACITY],
+    /// The same rows with `u`'s moment fixed at `k^d`'s (moment columns moved into `b`).
+    force_a: [Vec6; QP_CAPACITY],
+    force_b: [f64; QP_CAPACITY],
+    /// Number of hard rows and of all rows of the current step.
+    n_hard: usize,
+    n_rows: usize,
     /// `δ_j` of `external_torque_error`, per joint (Nm).
     torque_error: [f64; 6],
     tank: Tank,
     k_prime_prev: Mat6,
     k_c: f64,
-    prev_tau: Option<JointVec<N>>,
+    /// The last command without gravity (the torque-rate rows and clamp start from it).
+    prev_tau_ng: Option<JointVec<N>>,
     prev_time: Option<f64>,
+    /// The last valid reference and estimate (held when the input's are not valid).
+    last_reference: Option<Reference>,
+    last_tau_hat: [f64; MAX_JOINTS],
     unsafe_since_start: bool,
     /// The current step's stage results.
     state: StepState,
@@ -128,7 +180,9 @@ pub struct Controller<const N: usize> {
 }
 
 impl<const N: usize> Controller<N> {
-    /// Builds a controller. Validates the settings and obstacles; estimates `k_C` if not given.
+    /// Builds a controller. Validates the settings and obstacles; estimates `k_C` if not given;
+    /// derives the joint-limit rows' deceleration and ramp time from the model
+    /// ([`JointLimitModel::new`]).
     pub fn new(
         model: Model<N>,
         settings: Settings,
@@ -150,6 +204,10 @@ impl<const N: usize> Controller<N> {
         let k = Mat6::from_diagonal(&Vec6::from(settings.stiffness));
         let d = Mat6::from_diagonal(&Vec6::from(settings.damping));
         let k_c = settings.k_c.unwrap_or_else(|| estimate_k_c(&model));
+        let limits = settings
+            .limits
+            .enabled
+            .then(|| JointLimitModel::new(&model, &settings.limits, settings.torque_rate_limit));
         Ok(Self {
             data: Data::new(&model),
             model,
@@ -159,13 +217,20 @@ impl<const N: usize> Controller<N> {
             k,
             d,
             obstacles: obstacles.to_vec(),
+            limits,
             qp: QpWorkspace::new(),
             rows_a: [Vec6::zeros(); QP_CAPACITY],
             rows_b: [0.0; QP_CAPACITY],
+            force_a: [Vec6::zeros(); QP_CAPACITY],
+            force_b: [0.0; QP_CAPACITY],
+            n_hard: 0,
+            n_rows: 0,
             k_prime_prev: k,
             k_c,
-            prev_tau: None,
+            prev_tau_ng: None,
             prev_time: None,
+            last_reference: None,
+            last_tau_hat: [0.0; MAX_JOINTS],
             unsafe_since_start: true,
             state: StepState::new(0.0),
             timing: StepTiming::default(),
@@ -196,23 +261,24 @@ impl<const N: usize> Controller<N> {
     pub fn data(&self) -> &Data<N> {
         &self.data
     }
+    /// The joint-limit rows' data (deceleration and ramp time per joint); `None` when the
+    /// limits are not in the QP.
+    pub fn joint_limits(&self) -> Option<&JointLimitModel<N>> {
+        self.limits.as_ref()
+    }
 
-    /// Whether every number of the input is finite and the reference orientation a unit
-    /// quaternion.
-    fn input_finite(input: &StepInput<N>) -> bool {
-        let ext = match &input.external {
-            ExternalEstimate::JointTorque(t) => t.iter().all(|x| x.is_finite()),
-            ExternalEstimate::Wrench(w) => w.iter().all(|x| x.is_finite()),
-        };
-        let r = &input.reference;
-        input.time.is_finite()
-            && input.q.iter().all(|x| x.is_finite())
-            && input.qd.iter().all(|x| x.is_finite())
-            && ext
-            && r.position.iter().all(|x| x.is_finite())
+    /// Whether the reference is usable: finite, a unit quaternion, within
+    /// `max_reference_distance` of the tool at `rho` and slower than `max_reference_speed`.
+    fn reference_valid(&self, r: &Reference, rho: &Vector3<f64>) -> bool {
+        let s = &self.settings;
+        let finite = r.position.iter().all(|x| x.is_finite())
             && r.orientation.coords.iter().all(|x| x.is_finite())
+            && r.twist.iter().all(|x| x.is_finite());
+        finite
             && (r.orientation.norm() - 1.0).abs() < 1e-6
-            && r.twist.iter().all(|x| x.is_finite())
+            && (r.position - rho).norm() <= s.max_reference_distance
+            && r.twist.fixed_rows::<3>(0).norm() <= s.max_reference_speed[0]
+            && r.twist.fixed_rows::<3>(3).norm() <= s.max_reference_speed[1]
     }
 
     /// One control step: the stages in order, the first failing one sending the safe command
@@ -223,7 +289,7 @@ impl<const N: usize> Controller<N> {
         let torque = self
             .checks(input)
             .and_then(|()| self.dynamics(input))
-            .map(|()| self.impedance(input))
+            .map(|()| self.impedance())
             .map(|()| self.rows())
             .and_then(|()| self.qp())
             .map(|()| self.booking())
@@ -234,34 +300,40 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// Stage 1, checks of the raw input: the time stamp (flag only), finite numbers, the joint
-    /// limits and the joint speeds.
+    /// Stage 1, checks of the raw input: a joint state that is not finite or beyond any arm's
+    /// ([`FaultReason::InvalidState`]) is the one fault; the time
+    /// stamp, the position limits and the speeds are flagged (the limit rows act on them).
     fn checks(&mut self, input: &StepInput<N>) -> Result<(), FaultReason> {
-        let s = &self.settings;
-        let dt = s.dt;
+        let dt = self.settings.dt;
         let flags = &mut self.state.rec.flags;
         match self.prev_time {
             Some(t0) if ((input.time - t0) - dt).abs() <= 0.5 * dt => {}
             Some(_) => flags.insert(StepFlag::TimeIrregular),
+            None if !input.time.is_finite() => flags.insert(StepFlag::TimeIrregular),
             None => {}
         }
-        if !Self::input_finite(input) {
-            return Err(FaultReason::NonFiniteInput);
+        let lim = self.model.limits();
+        let valid = (0..N).all(|j| {
+            input.q[j].abs() <= MAX_JOINT_POSITION
+                && input.qd[j].abs() <= MAX_SPEED_FACTOR * lim.velocity[j]
+        });
+        if !valid {
+            return Err(FaultReason::InvalidState);
         }
-        if !self.model.within_limits(&input.q, s.position_limit_margin) {
-            return Err(FaultReason::OutsideJointLimits);
-        }
-        let vmax = self.model.limits().velocity;
-        if (0..N).any(|i| input.qd[i].abs() > s.max_velocity_factor * vmax[i]) {
-            return Err(FaultReason::ImplausibleInput);
+        let outside = !self.model.within_limits(&input.q, 0.0)
+            || (0..N).any(|i| input.qd[i].abs() > lim.velocity[i]);
+        if outside {
+            flags.insert(StepFlag::OutsideJointLimits);
         }
         Ok(())
     }
 
-    /// Stage 2, kinematics and dynamics: the tool pose and twist, `J`, `M_ξ`, `C_ξ ξ̇`, `G_ξ`
-    /// (11)–(19) at `(q, q̇)` (the whole `C_ξ` for the paper form's `Φ` (35)), and
-    /// `F̂_ext = J⁻ᵀ τ̂_ext`. Faults when the mass matrix has no Cholesky factor, the Jacobian is
-    /// singular or too ill-conditioned, or the estimate or the reference is implausible.
+    /// Stage 2, kinematics and dynamics: the tool pose and twist, `J`, `M_ξ⁻¹`, `M_ξ`,
+    /// `C_ξ ξ̇` (11)–(19) at `(q, q̇)` (the whole `C_ξ` for the paper form's `Φ` (35)), with the
+    /// damped `J⁻¹` and `M_ξ` beyond `max_jacobian_condition`; the estimate
+    /// `F̂_ext = J⁻ᵀ τ̂_ext` (the last valid `τ̂_ext` if this one is not finite, clamped to
+    /// `max_external_factor` times the effort limits); the reference (the last valid one if
+    /// this one is not). Faults only when the mass matrix has no factor.
     fn dynamics(&mut self, input: &StepInput<N>) -> Result<(), FaultReason> {
         let s = &self.settings;
         let os = if s.form == DynamicsForm::Paper {
@@ -269,13 +341,16 @@ impl<const N: usize> Controller<N> {
         } else {
             compute_control_terms(&self.model, &mut self.data, &input.q, &input.qd)
         };
-        if !self.data.mass_chol_ok {
+        if !self.data.mass_chol_ok || os == OperationalSpaceStatus::MassNotFactored {
             return Err(FaultReason::MassMatrix);
         }
         let st = &mut self.state;
         st.rec.jacobian_condition = self.data.jacobian_condition;
         if !os.is_valid() || self.data.jacobian_condition > s.max_jacobian_condition {
-            return Err(FaultReason::SingularJacobian);
+            if !damped_inverse(&mut self.data, s.max_jacobian_condition) {
+                return Err(FaultReason::MassMatrix);
+            }
+            st.rec.flags.insert(StepFlag::SingularJacobian);
         }
         if self.data.jacobian_condition > ILL_CONDITIONED.min(s.max_jacobian_condition) * 0.1 {
             st.rec.flags.insert(StepFlag::IllConditioned);
@@ -283,46 +358,122 @@ impl<const N: usize> Controller<N> {
         let d = &self.data;
         st.xid = d.tool_velocity;
         st.rho = d.o_t_ee.translation.vector;
-        st.fext_hat = match &input.external {
-            ExternalEstimate::JointTorque(t) => d.jacobian_inverse.tr_mul(t),
-            ExternalEstimate::Wrench(w) => *w,
-        };
-        let ext_tau = d.jacobian.tr_mul(&st.fext_hat);
+        // τ̂_ext (or the wrench's joint torques), checked and held or clamped.
         let eff = self.model.limits().effort;
-        let r = &input.reference;
-        let (lin_ref, ang_ref) = (
-            r.twist.fixed_rows::<3>(0).norm(),
-            r.twist.fixed_rows::<3>(3).norm(),
-        );
-        if (0..N).any(|i| ext_tau[i].abs() > s.max_external_factor * eff[i])
-            || (r.position - st.rho).norm() > s.max_reference_distance
-            || lin_ref > s.max_reference_speed[0]
-            || ang_ref > s.max_reference_speed[1]
-        {
-            return Err(FaultReason::ImplausibleInput);
+        let raw = match &input.external {
+            ExternalEstimate::JointTorque(t) => *t,
+            ExternalEstimate::Wrench(w) => d.jacobian.tr_mul(w),
+        };
+        let mut tau_hat = JointVec::<N>::from_fn(|j, _| self.last_tau_hat[j]);
+        if raw.iter().all(|x| x.is_finite()) {
+            tau_hat = raw;
+        } else {
+            st.rec.flags.insert(StepFlag::EstimateClamped);
+        }
+        let mut clamped = false;
+        for j in 0..N {
+            let lim = s.max_external_factor * eff[j];
+            if tau_hat[j].abs() > lim {
+                tau_hat[j] = tau_hat[j].clamp(-lim, lim);
+                clamped = true;
+            }
+        }
+        if clamped {
+            st.rec.flags.insert(StepFlag::EstimateClamped);
+        }
+        st.fext_hat = match &input.external {
+            ExternalEstimate::Wrench(w) if tau_hat == raw => *w,
+            _ => d.jacobian_inverse.tr_mul(&tau_hat),
+        };
+        for j in 0..N {
+            st.tau_hat[j] = tau_hat[j];
+            self.last_tau_hat[j] = tau_hat[j];
+        }
+        // The reference: the input's if valid, else the last valid one, else the tool at rest.
+        let rho = st.rho;
+        if self.reference_valid(&input.reference, &rho) {
+            self.last_reference = Some(input.reference);
+            self.state.reference = input.reference;
+        } else {
+            self.state.rec.flags.insert(StepFlag::ReferenceHeld);
+            let here = Reference {
+                position: rho,
+                orientation: UnitQuaternion::from_rotation_matrix(&self.data.o_t_ee.rotation),
+                twist: Vec6::zeros(),
+            };
+            let held = *self.last_reference.get_or_insert(here);
+            self.state.reference = held;
         }
         Ok(())
     }
 
     /// Stage 3, the nominal impedance (22): the pose error `Δξ` (20)–(21) and
     /// `k^d = K Δξ − D (ξ̇ − ξ̇_d) + F̂_ext`.
-    fn impedance(&mut self, input: &StepInput<N>) {
-        let r = &input.reference;
+    fn impedance(&mut self) {
         let st = &mut self.state;
+        let r = st.reference;
         let rot = UnitQuaternion::from_rotation_matrix(&self.data.o_t_ee.rotation);
         st.dxi = pose_error(&r.position, &r.orientation, &st.rho, &rot);
         st.xid_ref = r.twist;
         st.kd = self.k * st.dxi - self.d * (st.xid - r.twist) + st.fext_hat;
     }
 
-    /// Stage 4, the barrier rows (42)–(44): one row `a u ≤ b` per obstacle, from the tool
-    /// acceleration that the dynamics form predicts ([`BarrierState::new`]), tightened by the
-    /// worst case of the declared external-torque error (`barrier/robust.rs`; unchanged when it
-    /// is 0); flags the boundary, an unsafe state (`h < 0`) and a start outside the safe set.
+    /// Stage 4, the QP's rows in priority order, all in `u` (the command is
+    /// `τ = Jᵀ(u − F̂_ext) + G`, affine in `u` without `J⁻¹`):
+    /// 1. hard: `lo_j ≤ (Jᵀu)_j ≤ hi_j`, the intersection of the effort limits `|τ_j| ≤ τ_max,j`
+    ///    and the torque-rate limit `|τ_ng,j − τ_ng,j,prev| ≤ τ̇_max dt` on the command without
+    ///    gravity (the rate interval where the two are disjoint: the robot rejects a rate
+    ///    violation);
+    /// 2. safety: one barrier row (42)–(44) per obstacle, from the tool acceleration that the
+    ///    dynamics form predicts ([`BarrierState::new`]); the joint position and velocity
+    ///    barriers as bounds on `q̈ = M⁻¹(Jᵀu − JᵀF̂_ext + τ̂_ext − C q̇)` (`barrier/joint.rs`);
+    ///    every barrier tightened by the worst case of the declared external-torque error
+    ///    (`barrier/robust.rs`; unchanged when it is 0).
+    ///
+    /// Flags the boundary, an unsafe state (`h < 0`) and a start outside the safe set.
     fn rows(&mut self) {
         let s = &self.settings;
         let st = &mut self.state;
-        let bs = BarrierState::new(s.form, s.kinematic_mass, &self.data, st.kd);
+        let tau_hat = JointVec::<N>::from_fn(|j, _| st.tau_hat[j]);
+        let bs = BarrierState::new(
+            s.form,
+            s.kinematic_mass,
+            &self.data,
+            st.kd,
+            &st.fext_hat,
+            &tau_hat,
+        );
+        let jac = self.data.jacobian;
+        let jt_fext = jac.tr_mul(&st.fext_hat);
+        let mut n = 0;
+        // 1. Hard rows.
+        if self.limits.is_some() {
+            let eff = self.model.limits().effort * (1.0 - LIMIT_SHRINK);
+            let g = self.data.gravity;
+            let r = s.torque_rate_limit * s.dt * (1.0 - LIMIT_SHRINK);
+            for j in 0..N {
+                let tau0 = g[j] - jt_fext[j];
+                let (mut lo, mut hi) = (-eff[j] - tau0, eff[j] - tau0);
+                if let Some(prev) = self.prev_tau_ng {
+                    let (rlo, rhi) = (prev[j] - r + jt_fext[j], prev[j] + r + jt_fext[j]);
+                    (lo, hi) = if rlo > hi {
+                        (rlo, rlo)
+                    } else if rhi < lo {
+                        (rhi, rhi)
+                    } else {
+                        (lo.max(rlo), hi.min(rhi))
+                    };
+                }
+                let col = Vec6::from_fn(|i, _| jac[(i, j)]);
+                self.rows_a[n] = col;
+                self.rows_b[n] = hi;
+                self.rows_a[n + 1] = -col;
+                self.rows_b[n + 1] = -lo;
+                n += 2;
+            }
+        }
+        self.n_hard = n;
+        // 2. Obstacle rows.
         let rec = &mut st.rec;
         rec.obstacles = self.obstacles.len();
         for (i, o) in self.obstacles.iter().enumerate() {
@@ -330,8 +481,9 @@ impl<const N: usize> Controller<N> {
                 Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &bs),
             };
             tighten(&mut row, &bs, &self.torque_error);
-            self.rows_a[i] = row.a;
-            self.rows_b[i] = row.b;
+            self.rows_a[n] = row.a;
+            self.rows_b[n] = row.b;
+            n += 1;
             rec.h[i] = row.h;
             rec.distance[i] = row.distance;
             rec.margin[i] = row.margin;
@@ -344,6 +496,41 @@ impl<const N: usize> Controller<N> {
                 rec.flags.insert(StepFlag::Unsafe);
             }
         }
+        // 3. Joint-limit rows: q̈ = B u + q̈₀, B = M⁻¹Jᵀ, q̈₀ = M⁻¹(τ̂_ext − JᵀF̂_ext − C q̇).
+        if let Some(lim) = &self.limits {
+            let mut b = jac.transpose();
+            forward_substitute(&self.data.mass_chol, &mut b);
+            back_substitute(&self.data.mass_chol, &mut b);
+            let mut qdd0 = tau_hat - jt_fext - self.data.coriolis_qd;
+            forward_substitute(&self.data.mass_chol, &mut qdd0);
+            back_substitute(&self.data.mass_chol, &mut qdd0);
+            // The robust margin: q̈ moves by −M⁻¹e for an estimate error e, |e_i| ≤ δ_i.
+            let robust = self.torque_error.iter().any(|x| *x > 0.0);
+            let mut minv = JointMat::<N>::identity();
+            if robust {
+                forward_substitute(&self.data.mass_chol, &mut minv);
+                back_substitute(&self.data.mass_chol, &mut minv);
+            }
+            let (q, qd) = (self.data.q, self.data.qd);
+            let mut h_min = f64::INFINITY;
+            for j in 0..N {
+                let margin = if robust {
+                    (0..N).map(|i| minv[(j, i)].abs() * self.torque_error[i]).sum()
+                } else {
+                    0.0
+                };
+                let (lo, hi, h) = lim.acceleration_bounds(j, q[j], qd[j], margin);
+                h_min = h_min.min(h);
+                let row = Vec6::from_fn(|i, _| b[(j, i)]);
+                self.rows_a[n] = row;
+                self.rows_b[n] = hi - qdd0[j];
+                self.rows_a[n + 1] = -row;
+                self.rows_b[n + 1] = -(lo - qdd0[j]);
+                n += 2;
+            }
+            rec.joint_h_min = h_min;
+        }
+        self.n_rows = n;
         if self.unsafe_since_start && rec.flags.contains(StepFlag::Unsafe) {
             rec.flags.insert(StepFlag::StartedUnsafe);
         } else {
@@ -351,59 +538,106 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// Stage 5, the QP (47): `u* = argmin ½‖u − k^d‖²` s.t. `A u ≤ b` (`Q = I` of (46)), warm
-    /// started from the last active set and timed. When the rows contradict each other the most
-    /// critical one (smallest `h`) alone is enforced; invalid input or the iteration bound is a
-    /// fault.
+    /// Stage 5, the QP (47): `u* = argmin ½‖u − k^d‖²` (`Q = I` of (46)) over the rows with
+    /// their priorities (`qp/priority.rs`): the hard rows always, the safety rows relaxed by the
+    /// smallest uniform amount only when they cannot hold within the hard rows. The force is
+    /// corrected first, with `u`'s moment held at `k^d`'s (the rows' moment columns moved into
+    /// `b`); only if that needs a relaxation (or in the exact6 form) are all six components
+    /// free. Warm started and timed; invalid input or the iteration bound is a fault.
     fn qp(&mut self) -> Result<(), FaultReason> {
+        let kd = self.state.kd;
+        let (m, nh) = (self.n_rows, self.n_hard);
+        let clock = std::time::Instant::now();
+        let moments_fixed_first = self.settings.form != DynamicsForm::Exact6;
+        let mut result: Option<Prioritized> = None;
+        if moments_fixed_first {
+            let km = Vec6::new(0.0, 0.0, 0.0, kd[3], kd[4], kd[5]);
+            for i in 0..m {
+                let a = self.rows_a[i];
+                self.force_a[i] = Vec6::new(a[0], a[1], a[2], 0.0, 0.0, 0.0);
+                self.force_b[i] = self.rows_b[i] - a.dot(&km);
+            }
+            let p = self
+                .qp
+                .solve_prioritized(&kd, &self.force_a[..m], &self.force_b[..m], nh);
+            let any_moment = self.rows_a[..m]
+                .iter()
+                .any(|a| a[3] != 0.0 || a[4] != 0.0 || a[5] != 0.0);
+            let relaxed = p.hard_relaxation > 0.0 || p.safety_relaxation > 0.0;
+            if p.status == QpStatus::Solved && (!relaxed || !any_moment) {
+                result = Some(p);
+            }
+        }
+        let p = match result {
+            Some(p) => p,
+            None => {
+                let p = self
+                    .qp
+                    .solve_prioritized(&kd, &self.rows_a[..m], &self.rows_b[..m], nh);
+                if moments_fixed_first && p.status == QpStatus::Solved {
+                    self.state.rec.flags.insert(StepFlag::MomentCorrected);
+                }
+                p
+            }
+        };
+        self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
+        let sol = self.qp.solution();
         let st = &mut self.state;
         let rec = &mut st.rec;
-        let m = rec.obstacles;
-        let kd = st.kd;
-        let clock = std::time::Instant::now();
-        let sol = self
-            .qp
-            .solve_warm(&kd, &self.rows_a[..m], &self.rows_b[..m]);
-        self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
         let kkt = sol
             .residuals
             .stationarity
             .max(sol.residuals.primal)
             .max(sol.residuals.complementarity);
         rec.qp = QpRecord {
-            status: sol.status,
+            status: p.status,
             rows: m,
             active: sol.active.as_slice().len(),
             iterations: sol.iterations,
             kkt,
         };
+        if !matches!(p.status, QpStatus::Solved) {
+            return Err(FaultReason::Qp);
+        }
+        let u = sol.u;
+        let n_obst = rec.obstacles;
         for &i in sol.active.as_slice() {
-            if i < MAX_OBSTACLES {
-                rec.row_active[i] = true;
+            if i < nh {
+                rec.torque_rows_active += 1;
+            } else if i < nh + n_obst {
+                rec.row_active[i - nh] = true;
+            } else {
+                rec.joint_rows_active += 1;
             }
         }
-        st.u = match sol.status {
-            QpStatus::Solved => sol.u,
-            QpStatus::Infeasible => {
-                // Enforce the most critical constraint alone (its row is never infeasible: a
-                // sphere's row is non-zero away from the centre).
-                rec.flags.insert(StepFlag::QpInfeasible);
-                let worst = (0..m)
-                    .min_by(|&a, &b| rec.h[a].total_cmp(&rec.h[b]))
-                    .unwrap_or(0);
-                let (a, b) = (self.rows_a[worst], self.rows_b[worst]);
-                let viol = a.dot(&kd) - b;
-                let an = a.norm_squared();
-                if viol > 0.0 && an > 0.0 {
-                    rec.row_active[worst] = true;
-                    kd - a * (viol / an)
-                } else {
-                    kd
+        if rec.torque_rows_active > 0 {
+            rec.flags.insert(StepFlag::TorqueLimitActive);
+        }
+        if rec.joint_rows_active > 0 {
+            rec.flags.insert(StepFlag::JointLimitActive);
+        }
+        rec.hard_relaxation = p.hard_relaxation;
+        rec.safety_relaxation = p.safety_relaxation;
+        if p.hard_relaxation > 0.0 {
+            rec.flags.insert(StepFlag::HardRelaxed);
+        }
+        if p.safety_relaxation > 0.0 {
+            rec.flags.insert(StepFlag::QpInfeasible);
+            // Name the kinds of row that the relaxed command violates.
+            for i in nh..m {
+                let (a, b) = (self.rows_a[i], self.rows_b[i]);
+                let viol = a.dot(&u) - b;
+                if viol > VIOLATION_RTOL * (b.abs() + a.norm() * u.norm()) {
+                    rec.flags.insert(if i < nh + n_obst {
+                        StepFlag::ObstacleRelaxed
+                    } else {
+                        StepFlag::JointLimitRelaxed
+                    });
                 }
             }
-            QpStatus::InvalidInput | QpStatus::MaxIterations => return Err(FaultReason::Qp),
-        };
-        st.du = st.u - kd;
+        }
+        st.u = u;
+        st.du = u - kd;
         Ok(())
     }
 
@@ -439,13 +673,15 @@ impl<const N: usize> Controller<N> {
         rec.alpha_bound = b.alpha_bound;
     }
 
-    /// Stage 7, the command (16): `F = u* − F̂_ext + G_ξ`, `τ = Jᵀ F`, and `τ − G(q)`; the status
-    /// is `Constrained` when the QP changed `k^d`. A non-finite torque is a fault.
+    /// Stage 7, the command (16): `F = u* − F̂_ext + G_ξ`, `τ = Jᵀ F = Jᵀ(u* − F̂_ext) + G`
+    /// (written without `G_ξ = J⁻ᵀG`, so that it is exact with the damped `J⁻¹` too), and
+    /// `τ − G(q)`; the status is `Constrained` when the QP changed `k^d`. A non-finite torque
+    /// is a fault.
     fn command(&mut self) -> Result<Torque<N>, FaultReason> {
         let st = &mut self.state;
-        let f = st.u - st.fext_hat + self.data.gxi;
-        let tau = self.data.jacobian.tr_mul(&f);
         let g = self.data.gravity;
+        let tau_ng = self.data.jacobian.tr_mul(&(st.u - st.fext_hat));
+        let tau = tau_ng + g;
         let constrained = st.du.iter().any(|x| *x != 0.0);
         let rec = &mut st.rec;
         rec.status = if constrained {
@@ -464,11 +700,11 @@ impl<const N: usize> Controller<N> {
         if !tau.iter().all(|x| x.is_finite()) {
             return Err(FaultReason::NonFiniteTorque);
         }
-        Ok((tau, tau - g))
+        Ok((tau, tau_ng))
     }
 
     /// The safe command of a fault: gravity compensation (when `q` is finite) and joint damping
-    /// `−d q̇` (when `q̇` is finite), each joint clamped to its effort limit.
+    /// `−d q̇` (when `q̇` is finite); `finish` clamps it to the rate and effort limits.
     fn fault(&mut self, input: &StepInput<N>, reason: FaultReason) -> Command<N> {
         let qd_finite = input.qd.iter().all(|x| x.is_finite());
         let g = if input.q.iter().all(|x| x.is_finite()) {
@@ -491,20 +727,23 @@ impl<const N: usize> Controller<N> {
         } else {
             JointVec::zeros()
         };
-        let damp = if qd_finite {
-            -input.qd * self.settings.fault_damping
-        } else {
-            JointVec::zeros()
-        };
+        // Damping only for a speed an arm can have (a huge one would overflow), each joint's
+        // command within its effort limit.
+        let vmax = self.model.limits().velocity;
         let eff = self.model.limits().effort;
-        let tau = JointVec::<N>::from_fn(|i, _| {
-            let lim = if eff[i].is_finite() { eff[i] } else { f64::MAX };
-            (g[i] + damp[i]).clamp(-lim, lim)
+        let damp = JointVec::<N>::from_fn(|j, _| {
+            let v = input.qd[j];
+            if v.abs() <= MAX_SPEED_FACTOR * vmax[j] {
+                let lim = if eff[j].is_finite() { eff[j] } else { f64::MAX };
+                (g[j] - v * self.settings.fault_damping).clamp(-lim, lim) - g[j]
+            } else {
+                0.0
+            }
         });
         self.state.rec.status = StepStatus::Fault(reason);
         self.state.rec.tank_energy = self.tank.energy();
         self.state.rec.tank_balance = self.tank.energy();
-        self.finish(input, tau, tau - g)
+        self.finish(input, g + damp, damp)
     }
 
     /// The tool position and, per obstacle, `h` (31), the distance and the margin of the tool
@@ -533,27 +772,70 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// The end of every step: the torque-rate and effort-limit flags, and what the next step
-    /// compares with.
+    /// The end of every step: the last net (the command without gravity clamped to the
+    /// intersection of the torque-rate interval around the previous one and the effort limits;
+    /// where they are disjoint, to the rate interval, or in a fault to the effort limits; a
+    /// change beyond rounding is flagged `torque_clamped`), the
+    /// rate and effort flags, and what the next step compares with.
     fn finish(
         &mut self,
         input: &StepInput<N>,
         tau: JointVec<N>,
         tau_ng: JointVec<N>,
     ) -> Command<N> {
-        let dt = self.settings.dt;
+        let s = &self.settings;
+        let dt = s.dt;
+        let g = tau - tau_ng;
+        let eff = self.model.limits().effort;
+        let (eff_in, r) = (
+            eff * (1.0 - LIMIT_SHRINK),
+            s.torque_rate_limit * dt * (1.0 - LIMIT_SHRINK),
+        );
+        let mut out = tau_ng;
+        // Where the rate and effort intervals are disjoint the rate wins (the robot rejects a
+        // rate violation), except in a fault, whose command must stay within the efforts.
+        let fault = matches!(self.state.rec.status, StepStatus::Fault(_));
+        // Without the limit rows (the paper's QP) the command is only flagged, never clamped.
+        let limits = self.limits.is_some();
+        for j in 0..N {
+            if !limits {
+                break;
+            }
+            let (mut lo, mut hi) = (-eff_in[j] - g[j], eff_in[j] - g[j]);
+            if let Some(prev) = self.prev_tau_ng {
+                let (rlo, rhi) = (prev[j] - r, prev[j] + r);
+                (lo, hi) = if fault && (rlo > hi || rhi < lo) {
+                    (lo, hi)
+                } else if rlo > hi {
+                    (rlo, rlo)
+                } else if rhi < lo {
+                    (rhi, rhi)
+                } else {
+                    (lo.max(rlo), hi.min(rhi))
+                };
+            }
+            if lo <= hi {
+                out[j] = out[j].clamp(lo, hi);
+            }
+        }
         let rec = &mut self.state.rec;
-        if let Some(prev) = self.prev_tau {
-            rec.max_torque_rate = (tau - prev).amax() / dt;
-            if rec.max_torque_rate > self.settings.torque_rate_limit {
+        // The QP's hard rows hold to its feasibility tolerance (~1e-12 relative): a clamp
+        // larger than 1e-9 Nm is the net at work.
+        if (out - tau_ng).amax() > 1e-9 {
+            rec.flags.insert(StepFlag::TorqueClamped);
+        }
+        let tau_ng = out;
+        let tau = tau_ng + g;
+        if let Some(prev) = self.prev_tau_ng {
+            rec.max_torque_rate = (tau_ng - prev).amax() / dt;
+            if rec.max_torque_rate > s.torque_rate_limit {
                 rec.flags.insert(StepFlag::TorqueRateLimit);
             }
         }
-        let eff = self.model.limits().effort;
         if (0..N).any(|i| tau[i].abs() > eff[i]) {
             rec.flags.insert(StepFlag::EffortLimit);
         }
-        self.prev_tau = Some(tau);
+        self.prev_tau_ng = Some(tau_ng);
         self.prev_time = Some(input.time);
         Command {
             tau,

@@ -37,9 +37,13 @@ mod step_io;
 mod tank;
 mod variation;
 
-pub use controller::{Controller, MAX_OBSTACLES, QP_CAPACITY};
+pub use controller::{
+    Controller, MAX_JOINT_POSITION, MAX_OBSTACLES, MAX_SPEED_FACTOR, QP_CAPACITY,
+};
 pub use error::{ControllerError, UnknownName};
-pub use settings::{DynamicsForm, Obstacle, PerJoint, Settings, Sphere, TankSettings};
+pub use settings::{
+    DynamicsForm, LimitSettings, Obstacle, PerJoint, Settings, Sphere, TankSettings,
+};
 pub use status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};
 

@@ -142,6 +142,70 @@ impl Default for TankSettings {
     }
 }
 
+/// The robot's limits inside the QP (`docs/math.md`, "Joint limits in the QP"): the effort and
+/// torque-rate limits as hard rows, the position and velocity limits as barrier rows
+/// (`barrier/joint.rs`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LimitSettings {
+    /// Put the limits into the QP (default). `false` gives the paper's QP with the barrier rows
+    /// of the obstacles only.
+    pub enabled: bool,
+    /// Share of every joint's effort limit that braking one joint may use, in (0, 1]; sets the
+    /// default deceleration of the position barrier.
+    pub braking_torque_share: f64,
+    /// Braking deceleration of the position barrier (rad/s², one value or one per joint);
+    /// default: derived from the torque budget (`JointLimitModel::new`).
+    pub joint_deceleration: Option<PerJoint>,
+    /// `γ` of the position barrier (1/s).
+    pub position_gamma: f64,
+    /// `γ_v` of the velocity barrier (1/s).
+    pub velocity_gamma: f64,
+    /// Keep this far inside the model's position limits (rad, ≥ 0).
+    pub position_margin: f64,
+}
+
+impl Default for LimitSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            braking_torque_share: 0.5,
+            joint_deceleration: None,
+            position_gamma: 10.0,
+            velocity_gamma: 10.0,
+            position_margin: 0.0,
+        }
+    }
+}
+
+impl LimitSettings {
+    fn validate(&self) -> Result<(), ControllerError> {
+        let s = self.braking_torque_share;
+        if !(s > 0.0 && s <= 1.0) {
+            return Err(invalid(
+                "limits.braking_torque_share",
+                s,
+                "must be in (0, 1]: a share of the effort limit",
+            ));
+        }
+        if let Some(pj) = self.joint_deceleration {
+            for (j, v) in pj.values().iter().enumerate() {
+                positive(&format!("limits.joint_deceleration[{j}]"), *v)?;
+            }
+        }
+        positive("limits.position_gamma", self.position_gamma)?;
+        positive("limits.velocity_gamma", self.velocity_gamma)?;
+        if !(self.position_margin.is_finite() && self.position_margin >= 0.0) {
+            return Err(invalid(
+                "limits.position_margin",
+                self.position_margin,
+                "must be finite and ≥ 0 (rad)",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Settings of [`crate::Controller`]. Defaults are the paper's values (Sec. IV-B).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -172,24 +236,26 @@ pub struct Settings {
     pub alpha_fraction: f64,
     /// `k_C` of (54); `None`: estimated from the model when the controller is built.
     pub k_c: Option<f64>,
-    /// Torque-rate limit reported in the status (Nm/s); Franka aborts above 1000.
+    /// Torque-rate limit `τ̇_max` (Nm/s) on the command without gravity, as Franka defines it
+    /// (its limit is 1000): a hard row of the QP (and a last clamp of the command).
     pub torque_rate_limit: f64,
     /// Joint damping of the fault command (Nm s/rad).
     pub fault_damping: f64,
-    /// A configuration more than this beyond the joint limits is a fault (rad).
-    pub position_limit_margin: f64,
-    /// Above this condition number of `J` the step is a fault (the Jacobian is near singular).
+    /// Above this condition number of `J`, `J⁻¹` is replaced by the damped pseudo-inverse
+    /// `Jᵀ(JJᵀ + λ²I)⁻¹`, `λ = ‖J‖_F / max_jacobian_condition` (flag `singular_jacobian`); the
+    /// rows need no inverse and stay exact.
     pub max_jacobian_condition: f64,
-    /// `|q̇ᵢ|` above this multiple of the joint's velocity limit is an implausible input (fault).
-    pub max_velocity_factor: f64,
-    /// An external-force estimate whose joint torques `Jᵀ F̂_ext` exceed this multiple of the
-    /// effort limits is an implausible input (fault).
+    /// An external-torque estimate beyond this multiple of the effort limits is clamped to it
+    /// (flag `estimate_clamped`).
     pub max_external_factor: f64,
-    /// A reference farther than this from the tool (m) is an implausible input (fault).
+    /// A reference farther than this from the tool (m) is implausible: the last valid one is
+    /// held (flag `reference_held`).
     pub max_reference_distance: f64,
-    /// A reference twist faster than this `[m/s, rad/s]` is an implausible input (fault); twice
-    /// the Panda's Cartesian limits by default.
+    /// A reference twist faster than this `[m/s, rad/s]` is implausible: the last valid one is
+    /// held; twice the Panda's Cartesian limits by default.
     pub max_reference_speed: [f64; 2],
+    /// The robot's limits in the QP.
+    pub limits: LimitSettings,
     /// Bound `δ_j` on the error of the external-torque estimate, `|τ̂_ext,j − τ_ext,j| ≤ δ_j`
     /// (Nm; one value for all joints or one per joint; with a wrench estimate, a bound on the joint
     /// torques `Jᵀ (F̂_ext − F_ext)` of its error). Every barrier row is tightened by the
@@ -219,9 +285,8 @@ impl Default for Settings {
             k_c: None,
             torque_rate_limit: 1000.0,
             fault_damping: 5.0,
-            position_limit_margin: 0.1,
             max_jacobian_condition: 1e4,
-            max_velocity_factor: 2.0,
+            limits: LimitSettings::default(),
             max_external_factor: 10.0,
             max_reference_distance: 1.0,
             max_reference_speed: [3.4, 5.0],
@@ -331,14 +396,7 @@ impl Settings {
                 "must be finite and ≥ 0",
             ));
         }
-        if !(self.position_limit_margin.is_finite() && self.position_limit_margin >= 0.0) {
-            return Err(invalid(
-                "position_limit_margin",
-                self.position_limit_margin,
-                "must be finite and ≥ 0",
-            ));
-        }
-        positive("max_velocity_factor", self.max_velocity_factor)?;
+        self.limits.validate()?;
         positive("max_external_factor", self.max_external_factor)?;
         positive("max_reference_distance", self.max_reference_distance)?;
         positive("max_reference_speed[0]", self.max_reference_speed[0])?;

@@ -5,26 +5,23 @@ use crate::qp::QpStatus;
 use std::fmt;
 use std::str::FromStr;
 
-/// Why a step fell back to the safe command.
+/// Why a step fell back to the safe command (which has no barrier rows). Only a state that
+/// cannot be evaluated gets there: a non-finite joint state, or (for a model that is not a
+/// physical arm) a mass matrix without a factor; every other defect of the input or of the
+/// geometry is handled inside the filter and flagged ([`StepFlag`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum FaultReason {
-    /// A non-finite number in the input (q, q̇, τ̂_ext, the reference or the time).
-    NonFiniteInput,
-    /// `q` is farther outside the joint limits than the settings allow.
-    OutsideJointLimits,
-    /// The Jacobian is singular or its condition number exceeds the setting.
-    SingularJacobian,
+    /// A joint state whose dynamics cannot be evaluated: a non-finite number in `q` or `q̇`, or
+    /// a value beyond any physical arm's (`|q_j|` above [`crate::MAX_JOINT_POSITION`] rad, or
+    /// `|q̇_j|` above [`crate::MAX_SPEED_FACTOR`] times the velocity limit), whose Coriolis terms
+    /// and barrier rows overflow.
+    InvalidState,
     /// The mass matrix has no Cholesky factor at this `q`.
     MassMatrix,
     /// The computed torque was not finite.
     NonFiniteTorque,
     /// The QP returned invalid input or hit its iteration bound.
     Qp,
-    /// A finite but implausible input: `q̇` beyond `max_velocity_factor` times the velocity
-    /// limits, an external-force estimate whose joint torques exceed `max_external_factor` times
-    /// the effort limits, or a reference farther than `max_reference_distance` from the tool or
-    /// faster than `max_reference_speed`.
-    ImplausibleInput,
 }
 
 /// Prefix of a fault's status name (`fault:qp`).
@@ -32,31 +29,25 @@ const FAULT_PREFIX: &str = "fault:";
 
 impl FaultReason {
     /// Every reason, in declaration order.
-    pub const ALL: [FaultReason; 7] = [
-        FaultReason::NonFiniteInput,
-        FaultReason::OutsideJointLimits,
-        FaultReason::SingularJacobian,
+    pub const ALL: [FaultReason; 4] = [
+        FaultReason::InvalidState,
         FaultReason::MassMatrix,
         FaultReason::NonFiniteTorque,
         FaultReason::Qp,
-        FaultReason::ImplausibleInput,
     ];
 
-    /// The reason's name, e.g. `non_finite_input`.
+    /// The reason's name, e.g. `invalid_state`.
     pub fn as_str(self) -> &'static str {
         &self.status_str()[FAULT_PREFIX.len()..]
     }
 
-    /// The name of `StepStatus::Fault(self)`, e.g. `fault:non_finite_input` (as in log.csv).
+    /// The name of `StepStatus::Fault(self)`, e.g. `fault:invalid_state` (as in log.csv).
     fn status_str(self) -> &'static str {
         match self {
-            FaultReason::NonFiniteInput => "fault:non_finite_input",
-            FaultReason::OutsideJointLimits => "fault:outside_joint_limits",
-            FaultReason::SingularJacobian => "fault:singular_jacobian",
+            FaultReason::InvalidState => "fault:invalid_state",
             FaultReason::MassMatrix => "fault:mass_matrix",
             FaultReason::NonFiniteTorque => "fault:non_finite_torque",
             FaultReason::Qp => "fault:qp",
-            FaultReason::ImplausibleInput => "fault:implausible_input",
         }
     }
 }
@@ -75,16 +66,13 @@ pub enum StepStatus {
 
 impl StepStatus {
     /// Every status: `Nominal`, `Constrained`, then the faults in [`FaultReason::ALL`] order.
-    pub const ALL: [StepStatus; 9] = [
+    pub const ALL: [StepStatus; 6] = [
         StepStatus::Nominal,
         StepStatus::Constrained,
         StepStatus::Fault(FaultReason::ALL[0]),
         StepStatus::Fault(FaultReason::ALL[1]),
         StepStatus::Fault(FaultReason::ALL[2]),
         StepStatus::Fault(FaultReason::ALL[3]),
-        StepStatus::Fault(FaultReason::ALL[4]),
-        StepStatus::Fault(FaultReason::ALL[5]),
-        StepStatus::Fault(FaultReason::ALL[6]),
     ];
 
     /// The status's name in logs: `nominal`, `constrained`, `fault:<reason>`.
@@ -104,7 +92,10 @@ pub enum StepFlag {
     AtBoundary,
     /// Some barrier value is negative (the state is outside the safe set).
     Unsafe,
-    /// The constraints contradict each other; the most critical one alone was enforced.
+    /// The rows contradict each other: the safety rows (barriers of the obstacles and of the
+    /// joint limits) cannot all hold within the torque and torque-rate rows, and were relaxed by
+    /// the smallest uniform amount (`StepRecord::safety_relaxation`); `obstacle_relaxed` and
+    /// `joint_limit_relaxed` name the kind of row the command violates.
     QpInfeasible,
     /// No stiffness/damping variation with `K', D' ≻ 0` that the tank can pay explains the
     /// correction (51): `K' = K`, `D' = D` and the correction's power `P_u` was booked directly
@@ -118,20 +109,51 @@ pub enum StepFlag {
     DampingIncreased,
     /// `|τ|` exceeds the model's effort limits.
     EffortLimit,
-    /// `|τ̇|` exceeds the torque-rate limit.
+    /// `|τ̇|` of the command without gravity exceeds the torque-rate limit.
     TorqueRateLimit,
-    /// The Jacobian is ill-conditioned (but below the fault threshold).
+    /// The Jacobian is ill-conditioned (condition number above a tenth of
+    /// `max_jacobian_condition`, or above 10³).
     IllConditioned,
     /// The step's time did not advance by one control period since the previous step.
     TimeIrregular,
     /// The run started outside the safe set and has not reached it yet (set from the first step
     /// while `h < 0` without interruption).
     StartedUnsafe,
+    /// An obstacle's barrier row is violated by the relaxed solution.
+    ObstacleRelaxed,
+    /// A joint-limit row (position or velocity) is violated by the relaxed solution.
+    JointLimitRelaxed,
+    /// The torque and torque-rate rows contradict each other in `u` (a singular Jacobian that
+    /// cannot reach the torque box): relaxed like the safety rows; the command is then clamped
+    /// in joint space (`torque_clamped`).
+    HardRelaxed,
+    /// A joint-limit row (position or velocity) is active in the QP.
+    JointLimitActive,
+    /// A torque or torque-rate row is active in the QP.
+    TorqueLimitActive,
+    /// The force alone could not meet the rows without a relaxation: the moment of `u` was
+    /// corrected too.
+    MomentCorrected,
+    /// `q` is outside the position limits or `|q̇|` above the velocity limits (the barrier rows
+    /// drive it back).
+    OutsideJointLimits,
+    /// The Jacobian's condition number exceeds `max_jacobian_condition`: `J⁻¹` and `M_ξ` are the
+    /// damped ones (`damped_inverse`); the rows need neither and stay exact.
+    SingularJacobian,
+    /// The reference was not finite, not a unit quaternion, too far or too fast: the last valid
+    /// one is used (the tool's own pose at rest if there is none yet).
+    ReferenceHeld,
+    /// The external-torque estimate was not finite (the last valid one is used) or beyond
+    /// `max_external_factor` times the effort limits (clamped to it).
+    EstimateClamped,
+    /// The last clamp of the command to the torque-rate and effort limits changed it by more
+    /// than rounding (only when the QP's hard rows could not hold).
+    TorqueClamped,
 }
 
 impl StepFlag {
     /// Every flag, in declaration order (the order of [`StepFlags`]' `Display`).
-    pub const ALL: [StepFlag; 11] = [
+    pub const ALL: [StepFlag; 22] = [
         StepFlag::AtBoundary,
         StepFlag::Unsafe,
         StepFlag::QpInfeasible,
@@ -143,6 +165,17 @@ impl StepFlag {
         StepFlag::IllConditioned,
         StepFlag::TimeIrregular,
         StepFlag::StartedUnsafe,
+        StepFlag::ObstacleRelaxed,
+        StepFlag::JointLimitRelaxed,
+        StepFlag::HardRelaxed,
+        StepFlag::JointLimitActive,
+        StepFlag::TorqueLimitActive,
+        StepFlag::MomentCorrected,
+        StepFlag::OutsideJointLimits,
+        StepFlag::SingularJacobian,
+        StepFlag::ReferenceHeld,
+        StepFlag::EstimateClamped,
+        StepFlag::TorqueClamped,
     ];
 
     /// The flag's name in logs, e.g. `at_boundary`.
@@ -159,18 +192,29 @@ impl StepFlag {
             StepFlag::IllConditioned => "ill_conditioned",
             StepFlag::TimeIrregular => "time_irregular",
             StepFlag::StartedUnsafe => "started_unsafe",
+            StepFlag::ObstacleRelaxed => "obstacle_relaxed",
+            StepFlag::JointLimitRelaxed => "joint_limit_relaxed",
+            StepFlag::HardRelaxed => "hard_relaxed",
+            StepFlag::JointLimitActive => "joint_limit_active",
+            StepFlag::TorqueLimitActive => "torque_limit_active",
+            StepFlag::MomentCorrected => "moment_corrected",
+            StepFlag::OutsideJointLimits => "outside_joint_limits",
+            StepFlag::SingularJacobian => "singular_jacobian",
+            StepFlag::ReferenceHeld => "reference_held",
+            StepFlag::EstimateClamped => "estimate_clamped",
+            StepFlag::TorqueClamped => "torque_clamped",
         }
     }
 
-    fn bit(self) -> u16 {
-        1 << self as u16
+    fn bit(self) -> u32 {
+        1 << self as u32
     }
 }
 
 /// A set of [`StepFlag`]s (`Copy`, no allocation). `Display` writes the names `|`-separated
 /// in [`StepFlag::ALL`] order (empty for no flag), as in log.csv; `FromStr` reads that back.
 #[derive(Clone, Copy, Default, PartialEq, Eq, Hash)]
-pub struct StepFlags(u16);
+pub struct StepFlags(u32);
 
 impl StepFlags {
     /// Whether `flag` is in the set.

@@ -119,8 +119,20 @@ pub struct StepRecord {
     pub lyapunov_h: f64,
     /// Condition number of `J`.
     pub jacobian_condition: f64,
-    /// Largest `|τᵢ − τᵢ,prev| / dt` (Nm/s), 0 on the first step.
+    /// Largest `|(τ − G)ᵢ − (τ − G)ᵢ,prev| / dt` (Nm/s) of the command without gravity (as
+    /// Franka measures it), 0 on the first step.
     pub max_torque_rate: f64,
+    /// Smallest position-barrier value over the joints and both limits (rad/s,
+    /// `barrier/joint.rs`); `+∞` without limit rows.
+    pub joint_h_min: f64,
+    /// Relaxation `t_H` of the hard rows (units of `u`; 0 unless they contradict each other).
+    pub hard_relaxation: f64,
+    /// Relaxation `t_S` of the safety rows (units of `u`; 0 unless they contradict the hard rows).
+    pub safety_relaxation: f64,
+    /// Active joint-limit rows (position or velocity).
+    pub joint_rows_active: usize,
+    /// Active torque or torque-rate rows.
+    pub torque_rows_active: usize,
 }
 
 impl StepRecord {
@@ -170,6 +182,11 @@ impl StepRecord {
             lyapunov_h: 0.0,
             jacobian_condition: 0.0,
             max_torque_rate: 0.0,
+            joint_h_min: f64::INFINITY,
+            hard_relaxation: 0.0,
+            safety_relaxation: 0.0,
+            joint_rows_active: 0,
+            torque_rows_active: 0,
         }
     }
 

@@ -76,7 +76,8 @@ fn margin_is_the_worst_case_through_the_forward_dynamics() {
         let tau = d.jacobian.tr_mul(&(u + d.gxi));
         let (worst, scale) = brute_force(&m, &q, &qd, &tau, &dr, &delta);
         let margins = DynamicsForm::ALL.map(|f| {
-            let st = BarrierState::new(f, 2.0, &d, g.vec6(10.0));
+            let z = Vec6::zeros();
+            let st = BarrierState::new(f, 2.0, &d, g.vec6(10.0), &z, &z);
             let row = sphere_row(&sphere, 10.0, 1.0, 3, f, &st);
             robust_margin(&row, &st, &delta)
         });

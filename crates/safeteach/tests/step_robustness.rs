@@ -89,10 +89,11 @@ fn the_step_allocates_nothing() {
             );
             statuses.insert(cmd.unwrap().record.status.as_str());
         }
+        // The inputs jump between unrelated states from step to step, so the torque-rate rows
+        // are active on every step after the first: constrained steps (with every kind of row
+        // built) and faults, no nominal one.
         assert!(
-            statuses.contains("constrained")
-                && statuses.contains("nominal")
-                && statuses.iter().any(|s| s.starts_with("fault")),
+            statuses.contains("constrained") && statuses.iter().any(|s| s.starts_with("fault")),
             "{statuses:?}"
         );
     }
@@ -110,9 +111,8 @@ fn poison(kind: u8) -> f64 {
 
 proptest! {
     #![proptest_config(Config { cases: 256, rng_seed: RngSeed::Fixed(0xbad_1dea), failure_persistence: None, ..Config::default() })]
-    /// One poisoned value in any field of the input: finite torque within the effort limits
-    /// and a Fault status (a huge value that is still "valid", e.g. 1e300 in the external
-    /// torque, must still give a finite command).
+    /// One poisoned value in any field of the input: finite torque within the effort limits,
+    /// a Fault status exactly when the joint state is poisoned.
     #[test]
     fn poisoned_input_gives_a_finite_command(field in 0usize..26, kind in 0u8..5, seed in 0u64..1000) {
         let mut ctrl = Controller::new(model(), Settings::default(), &[egg([0.0, 0.1, 0.0])]).unwrap();
@@ -132,15 +132,11 @@ proptest! {
         prop_assert!(cmd.tau.iter().all(|x| x.is_finite()), "τ = {:?}", cmd.tau);
         prop_assert!(cmd.tau_without_gravity.iter().all(|x| x.is_finite()));
         let eff = ctrl.model().limits().effort;
-        if matches!(cmd.record.status, StepStatus::Fault(_)) {
-            prop_assert!((0..6).all(|i| cmd.tau[i].abs() <= eff[i]), "fault command beyond effort limits: {:?}", cmd.tau);
-        } else {
-            // Only a huge but finite external torque or velocity can pass as valid input.
-            prop_assert!(v.is_finite());
-        }
-        if !v.is_finite() {
-            prop_assert!(matches!(cmd.record.status, StepStatus::Fault(_)), "status {:?}", cmd.record.status);
-        }
+        // The first step has no rate rows: the command is within the effort limits, fault or not.
+        prop_assert!((0..6).all(|i| cmd.tau[i].abs() <= eff[i]), "command beyond effort limits: {:?}", cmd.tau);
+        // Only the joint state can fault (every poison value is non-finite or beyond any arm's);
+        // a poisoned estimate, reference or time is held, clamped or flagged.
+        prop_assert_eq!(matches!(cmd.record.status, StepStatus::Fault(_)), field < 12, "status {:?}", cmd.record.status);
     }
 }
 

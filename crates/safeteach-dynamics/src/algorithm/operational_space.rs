@@ -18,7 +18,9 @@ use nalgebra::{SMatrix, SVector};
 /// then amplified more than 10⁴ times into joint torques.
 pub const ILL_CONDITIONED: f64 = 1e4;
 /// Above this condition number (or when a factorization fails) the Jacobian is treated as
-/// singular: the operational-space outputs are set to zero, never to non-finite numbers.
+/// singular: the outputs that need `J⁻¹` are set to zero, never to non-finite numbers
+/// (`M_ξ⁻¹ = J M⁻¹ Jᵀ` and `M_ξ⁻¹ C_ξ ξ̇` stay valid); [`damped_inverse`] then gives a
+/// regularised `J⁻¹` and `M_ξ`.
 pub const SINGULAR: f64 = 1e10;
 
 /// Outcome of [`operational_space`].
@@ -47,16 +49,20 @@ fn norm1<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>) -> f64 {
     (0..C).map(|c| a.column(c).abs().sum()).fold(0.0, f64::max)
 }
 
+/// Sets the outputs that need `J⁻¹` or `M_ξ` to zero; `M_ξ⁻¹` and `M_ξ⁻¹ C_ξ ξ̇` (which need
+/// neither) are zeroed too when the mass matrix has no factor, and kept otherwise.
 fn clear<const N: usize>(
     data: &mut Data<N>,
     status: OperationalSpaceStatus,
 ) -> OperationalSpaceStatus {
     data.jacobian_inverse.fill(0.0);
     data.mxi.fill(0.0);
-    data.mxi_inv.fill(0.0);
+    if status == OperationalSpaceStatus::MassNotFactored {
+        data.mxi_inv.fill(0.0);
+        data.mxi_inv_cxi_xid.fill(0.0);
+    }
     data.cxi.fill(0.0);
     data.gxi.fill(0.0);
-    data.mxi_inv_cxi_xid.fill(0.0);
     data.nullspace.fill(0.0);
     data.jacobian_condition = f64::INFINITY;
     data.os_status = status;
@@ -143,4 +149,46 @@ pub fn operational_space<const N: usize>(
     };
     data.os_status = status;
     status
+}
+
+/// Replaces `J⁻¹` by the damped least-squares inverse `Jᵀ(JJᵀ + λ²I)⁻¹` with
+/// `λ = ‖J‖_F / max_condition`, `M_ξ` by `(M_ξ⁻¹ + μI)⁻¹` with `μ = ‖M_ξ⁻¹‖_F / max_condition`,
+/// and `G_ξ` by `J⁻ᵀG` with that inverse (Nakamura and Hanafusa, *Inverse kinematic solutions
+/// with singularity robustness*, J. Dyn. Sys. Meas. Control 108 (1986)). Near a singularity these
+/// bound the gains `‖J⁻¹‖ ≲ max_condition/‖J‖` that a force error is amplified by; far from one
+/// they differ from the exact inverse by a relative `1/max_condition²`. `M_ξ⁻¹` and
+/// `M_ξ⁻¹ C_ξ ξ̇` (filled by [`operational_space`], also for a singular Jacobian) are kept.
+/// Returns `false` (outputs unchanged) if the mass matrix has no factor or the data are not
+/// finite.
+pub fn damped_inverse<const N: usize>(data: &mut Data<N>, max_condition: f64) -> bool {
+    if !data.mass_chol_ok || !(max_condition > 1.0) {
+        return false;
+    }
+    let j = data.jacobian;
+    let lambda = j.norm() / max_condition;
+    let mut jjt = j * j.transpose();
+    let mut mi = data.mxi_inv;
+    let mu = mi.norm() / max_condition;
+    for i in 0..6 {
+        jjt[(i, i)] += lambda * lambda;
+        mi[(i, i)] += mu;
+    }
+    let (mut l1, mut l2) = (Mat6::zeros(), Mat6::zeros());
+    if !cholesky_in_place(&jjt, &mut l1) || !cholesky_in_place(&mi, &mut l2) {
+        return false;
+    }
+    // J⁻¹ = Jᵀ (JJᵀ + λ²I)⁻¹: solve (JJᵀ + λ²I) X = J, then J⁻¹ = Xᵀ.
+    let mut x: SMatrix<f64, 6, N> = j;
+    forward_substitute(&l1, &mut x);
+    back_substitute(&l1, &mut x);
+    let mut lam = Mat6::identity();
+    forward_substitute(&l2, &mut lam);
+    back_substitute(&l2, &mut lam);
+    if !x.iter().chain(lam.iter()).all(|v| v.is_finite()) {
+        return false;
+    }
+    data.jacobian_inverse = x.transpose();
+    data.mxi = (lam + lam.transpose()) * 0.5;
+    data.gxi = x * data.gravity;
+    true
 }

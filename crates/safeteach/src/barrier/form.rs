@@ -13,7 +13,8 @@
 
 use crate::settings::DynamicsForm;
 use nalgebra::{Matrix3, SMatrix, Vector3};
-use safeteach_dynamics::{Data, Vec6};
+use safeteach_dynamics::algorithm::cholesky::{back_substitute, forward_substitute};
+use safeteach_dynamics::{Data, JointVec, Vec6};
 
 /// State of the tool and its predicted dynamics for the barrier.
 #[derive(Clone, Copy, Debug)]
@@ -41,13 +42,24 @@ pub struct BarrierState {
 impl BarrierState {
     /// The prediction `form` makes at the dynamics in `data` (filled by
     /// `compute_control_terms`; by `compute_all_terms` for the paper form, which needs `C_ξ`),
-    /// with the nominal control `kd` and the point mass `kinematic_mass` (kg) of the kinematic
-    /// form.
+    /// with the nominal control `kd`, the estimate as the command uses it (`fext_hat`, and
+    /// `tau_hat` = `τ̂_ext` or `Jᵀ F̂_ext`) and the point mass `kinematic_mass` (kg) of the
+    /// kinematic form.
+    ///
+    /// Built without `J⁻¹`, so that it stays exact at and near a singularity: the command
+    /// `τ = Jᵀ(u − F̂_ext) + G` and the arm `M q̈ + C q̇ + G = τ + τ_ext` give, with
+    /// `τ_ext = τ̂_ext`, `v̇ = [J q̈ + J̇ q̇]_lin = W u − c` with `W = (J M⁻¹ Jᵀ)[0:3, :]`
+    /// `= (M_ξ⁻¹)[0:3, :]` (19) and `c = (J M⁻¹ C q̇ − J̇ q̇)[0:3] + W F̂_ext − P τ̂_ext`,
+    /// `P = (J M⁻¹)[0:3, :]`. The last two terms cancel when `F̂_ext = J⁻ᵀ τ̂_ext` exactly
+    /// (then `c = (M_ξ⁻¹ C_ξ ξ̇)[0:3]` of (17)); with the damped inverse they carry what the
+    /// damping leaves out.
     pub fn new<const N: usize>(
         form: DynamicsForm,
         kinematic_mass: f64,
         data: &Data<N>,
         kd: Vec6,
+        fext_hat: &Vec6,
+        tau_hat: &JointVec<N>,
     ) -> Self {
         let xid = data.tool_velocity;
         let v = Vector3::new(xid[0], xid[1], xid[2]);
@@ -58,6 +70,10 @@ impl BarrierState {
         } else {
             Vector3::zeros()
         };
+        // Pᵀ = M⁻¹ J_linᵀ by the Cholesky factor of M.
+        let mut pt: SMatrix<f64, N, 3> = data.jacobian.fixed_rows::<3>(0).transpose();
+        forward_substitute(&data.mass_chol, &mut pt);
+        back_substitute(&data.mass_chol, &mut pt);
         let (w, c) = if form == DynamicsForm::Kinematic {
             // A point mass: v̇ = f / m_k, nothing else.
             let inv_m = 1.0 / kinematic_mass;
@@ -67,16 +83,12 @@ impl BarrierState {
             )
         } else {
             let m = &data.mxi_inv_cxi_xid;
-            (
-                SMatrix::<f64, 3, 6>::from_fn(|i, j| data.mxi_inv[(i, j)]),
-                Vector3::new(m[0], m[1], m[2]),
-            )
+            let w = SMatrix::<f64, 3, 6>::from_fn(|i, j| data.mxi_inv[(i, j)]);
+            let c = Vector3::new(m[0], m[1], m[2]) + w * fext_hat - pt.tr_mul(tau_hat);
+            (w, c)
         };
-        // F̂_ext = J⁻ᵀ τ̂_ext: an error e of τ̂_ext is an error J⁻ᵀ e of the wrench, which moves
-        // the tool by M_ξ⁻¹ J⁻ᵀ e (17).
-        let p = data.mxi_inv.fixed_rows::<3>(0) * data.jacobian_inverse.transpose();
         let lin_per_torque =
-            SMatrix::<f64, 3, 6>::from_fn(|i, j| if j < N { p[(i, j)] } else { 0.0 });
+            SMatrix::<f64, 3, 6>::from_fn(|i, j| if j < N { pt[(j, i)] } else { 0.0 });
         Self {
             rho: data.o_t_ee.translation.vector,
             v,

@@ -1,8 +1,10 @@
 //! Safety control barrier functions, one file per obstacle shape. Each turns the current state
 //! into one row `a u ≤ b` of the QP (42) and reports the barrier value `h`; `form.rs` holds the
-//! prediction of the tool acceleration that each dynamics form makes for the rows.
+//! prediction of the tool acceleration that each dynamics form makes for the rows; `joint.rs`
+//! the joint position and velocity limits as barriers in joint space.
 
 mod form;
+pub mod joint;
 pub mod robust;
 pub mod sphere;
 

@@ -14,7 +14,7 @@
 
 use super::{BarrierRow, BarrierState};
 use crate::settings::{DynamicsForm, Sphere};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use safeteach_dynamics::Vec6;
 
 /// Floor of `|‖Δρ‖ − D_s|` in the derivative of the square root (m): keeps the row finite on the
@@ -83,9 +83,10 @@ pub fn barrier_derivative(
 
 /// The QP row (42)–(44) for one sphere in the given dynamics form, with `κ(h) = γ h^Z`.
 ///
-/// Exact: `a = −Δρᵀ W` restricted to the force columns (moments zero),
-/// `b = a_br Δρᵀv / √(2 a_br s) + ‖v‖² − (Δρᵀv)²/‖Δρ‖² + ‖Δρ‖ γ h^Z − Δρᵀ c + Δρᵀ W_m k^d_m`.
-/// Exact6: `a = −Δρᵀ W` on all six columns, `b` without the moment term.
+/// Exact and exact6: `a = −Δρᵀ W` on all six columns,
+/// `b = a_br Δρᵀv / √(2 a_br s) + ‖v‖² − (Δρᵀv)²/‖Δρ‖² + ‖Δρ‖ γ h^Z − Δρᵀ c`; the exact form
+/// differs in the QP, which corrects the force first with the moment held at `k^d`'s (the row's
+/// moment columns moved into `b`: `b + Δρᵀ W_m k^d_m`, the row of the force alone).
 /// Paper: `a = −Δρᵀ Γ [I₃, 0₃]` (43), `b` of (44) with `Φ v`.
 /// Kinematic: as exact, with the point-mass `W = [I₃/m_k, 0]`, `c = 0` of its
 /// [`BarrierState`].
@@ -103,13 +104,9 @@ pub fn sphere_row(
     let base = g.d * g.drift + g.d * kappa;
     let a_full = -(dr.transpose() * st.w); // 1×6
     let (a, b) = match form {
-        DynamicsForm::Exact | DynamicsForm::Kinematic => {
-            let moments = Vector3::new(st.kd[3], st.kd[4], st.kd[5]);
-            let wm: Matrix3<f64> = st.w.fixed_view::<3, 3>(0, 3).into();
-            let a = Vec6::new(a_full[0], a_full[1], a_full[2], 0.0, 0.0, 0.0);
-            (a, base - dr.dot(&st.c) + dr.dot(&(wm * moments)))
+        DynamicsForm::Exact | DynamicsForm::Exact6 | DynamicsForm::Kinematic => {
+            (a_full.transpose(), base - dr.dot(&st.c))
         }
-        DynamicsForm::Exact6 => (a_full.transpose(), base - dr.dot(&st.c)),
         DynamicsForm::Paper => {
             let a = Vec6::new(a_full[0], a_full[1], a_full[2], 0.0, 0.0, 0.0);
             (a, base - dr.dot(&st.phi_v))

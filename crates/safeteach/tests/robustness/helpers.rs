@@ -120,12 +120,19 @@ pub(crate) fn is_fault(s: StepStatus) -> bool {
     matches!(s, StepStatus::Fault(_))
 }
 
+/// A tank 10 mJ above `δ`, with the paper's QP (obstacle rows only): these tests put forces of
+/// hundreds of newtons on the tool within one step to exercise the tank's booking, which the
+/// torque-rate rows would otherwise spread over many steps (and relax the barrier for).
 pub(crate) fn tiny_tank() -> Settings {
     Settings {
         tank: TankSettings {
             initial_energy: 0.11,
             lower_bound: 0.1,
             upper_bound: 0.2,
+        },
+        limits: LimitSettings {
+            enabled: false,
+            ..LimitSettings::default()
         },
         ..Settings::default()
     }

@@ -24,27 +24,25 @@ fn every_field_poisoned_with_every_value_gives_a_safe_command_and_recovers() {
                 let cmd = ctrl.step(&inp);
                 check_command(&ctrl, &cmd, &what);
                 let status = cmd.record.status;
-                if !v.is_finite() {
-                    assert_eq!(
-                        status,
-                        StepStatus::Fault(FaultReason::NonFiniteInput),
-                        "{what}"
-                    );
-                } else if (21..=24).contains(&field) {
-                    // |v| ≥ 10⁶: the quaternion is not a unit one.
-                    assert_eq!(
-                        status,
-                        StepStatus::Fault(FaultReason::NonFiniteInput),
-                        "{what}"
-                    );
-                } else if field < 6 {
-                    assert_eq!(
-                        status,
-                        StepStatus::Fault(FaultReason::OutsideJointLimits),
-                        "{what}"
-                    );
-                } else if !is_fault(status) {
-                    huge_accepted.insert(field_name(field));
+                let flags = cmd.record.flags;
+                if field < 12 {
+                    // q or q̇ not finite, or beyond any arm's (|v| ≥ 10⁶): the one fault.
+                    assert_eq!(status, StepStatus::Fault(FaultReason::InvalidState), "{what}");
+                } else {
+                    assert!(!is_fault(status), "{what}: {}", status.as_str());
+                    let expected = match field {
+                        12..=17 => StepFlag::EstimateClamped,
+                        18..=30 => StepFlag::ReferenceHeld,
+                        _ => StepFlag::TimeIrregular,
+                    };
+                    // A non-finite or huge estimate is held or clamped; a non-finite, non-unit,
+                    // far (≥ 10⁶ m) or fast reference is held; a poisoned time is irregular.
+                    if field != 31 || !v.is_finite() || v.abs() > 1.0 {
+                        assert!(flags.contains(expected), "{what}: flags {flags}");
+                    }
+                    if (12..=17).contains(&field) {
+                        huge_accepted.insert(field_name(field));
+                    }
                 }
                 if field == 31 && v.is_finite() {
                     assert!(cmd.record.flags.contains(StepFlag::TimeIrregular), "{what}");
@@ -62,9 +60,8 @@ fn every_field_poisoned_with_every_value_gives_a_safe_command_and_recovers() {
             }
         }
     }
-    // The fields where a huge finite value is taken as valid input (see the open finding on
-    // plausibility checks in docs/robustness.md).
-    println!("huge finite values accepted as valid input in: {huge_accepted:?}");
+    // Every field of the estimate was poisoned and handled without a fault.
+    assert_eq!(huge_accepted.len(), 6, "{huge_accepted:?}");
 }
 
 fn poisoned_step(
@@ -88,20 +85,16 @@ fn poisoned_step(
     for &(f, p) in poison {
         last.insert(f, POISON[p]);
     }
-    let non_finite = last.values().any(|v| !v.is_finite());
-    let orientation = last.keys().any(|f| (21..=24).contains(f));
-    if non_finite || orientation {
+    // Only the joint state (fields 0..12) can fault: every poison value is non-finite or
+    // beyond any arm's (|v| ≥ 10⁶).
+    if last.keys().any(|f| *f < 12) {
         assert_eq!(
             cmd.record.status,
-            StepStatus::Fault(FaultReason::NonFiniteInput),
+            StepStatus::Fault(FaultReason::InvalidState),
             "{what}"
         );
-    } else if last.keys().any(|f| *f < 6) {
-        assert_eq!(
-            cmd.record.status,
-            StepStatus::Fault(FaultReason::OutsideJointLimits),
-            "{what}"
-        );
+    } else {
+        assert!(!is_fault(cmd.record.status), "{what}: {}", cmd.record.status.as_str());
     }
     (cmd.record.status, what)
 }
@@ -193,6 +186,7 @@ fn closed_loop_with_sensor_dropouts_stays_out_of_the_obstacle() {
     let c = center(&egg);
     let mut ctrl = Controller::new(model(), Settings::default(), &[egg]).unwrap();
     let (mut faults, mut constrained, mut min_margin) = (0, 0, f64::INFINITY);
+    let mut nan_state = 0;
     closed_loop(
         &mut ctrl,
         q0(),
@@ -213,6 +207,9 @@ fn closed_loop_with_sensor_dropouts_stays_out_of_the_obstacle() {
             if k % 53 == 52 {
                 inp.qd[k % 6] = 3.0;
             }
+            if inp.q.iter().chain(inp.qd.iter()).any(|x| x.is_nan()) {
+                nan_state += 1;
+            }
         },
         |k, cmd, ctrl| {
             check_command(ctrl, cmd, &format!("step {k}"));
@@ -231,8 +228,11 @@ fn closed_loop_with_sensor_dropouts_stays_out_of_the_obstacle() {
         },
     );
     println!("{faults} faults, {constrained} constrained steps, min margin {min_margin:e} m");
-    // (A spike step that falls on a NaN step in q̇ overwrites the NaN: ≥ 100, not 108.)
-    assert!(faults >= 100 && constrained > 500);
+    // Only a NaN joint state faults (a NaN elsewhere is held, flagged or clamped; a speed spike
+    // above the velocity limit is driven back by the limit rows).
+    assert!(nan_state > 30, "{nan_state}");
+    assert_eq!(faults, nan_state);
+    assert!(constrained > 500);
     // The filter lets the pushed tool settle on the boundary (h → 0 with s → 0⁺); sampling
     // and the 1 ms fault steps leave it within a micrometre of it (measured: −2.8·10⁻⁷ m).
     assert!(

@@ -66,14 +66,12 @@ fn irregular_time_stamps_are_flagged_and_change_nothing_else() {
         }
     }
     assert!(flagged > 20 * 8, "{flagged} flagged");
-    // A NaN time is a fault; the step after it is flagged.
+    // A NaN time is only a time stamp: flagged, filtered as usual; the step after it is
+    // flagged too.
     let mut inp = valid_input(0.0, &mut g, false);
     inp.time = f64::NAN;
     let c = b.step(&inp);
-    assert_eq!(
-        c.record.status,
-        StepStatus::Fault(FaultReason::NonFiniteInput)
-    );
+    assert!(!is_fault(c.record.status) && c.record.flags.contains(StepFlag::TimeIrregular));
     inp.time = 1.0;
     let c = b.step(&inp);
     assert!(!is_fault(c.record.status) && c.record.flags.contains(StepFlag::TimeIrregular));
