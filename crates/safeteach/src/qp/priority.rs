@@ -15,21 +15,30 @@
 //! does not matter); a zero row is relaxed in the units of its `b`. `t` is the smallest
 //! largest violation (an ℓ∞ relaxation, a linear programme in `(u, t)`), found by bisection
 //! on the feasibility of the projection QP: the smallest `t` for which Goldfarb–Idnani finds
-//! no Farkas certificate. The upper end of the bracket is the largest normalised violation of
-//! the level at the projection onto the levels above it (feasible by construction), and the
-//! bisection stops when the bracket is below [`RELAX_RTOL`] of it, so `t` is larger than the
-//! exact minimum by at most that fraction: the relaxed rows are never tighter than the
-//! programme's optimum allows, and the result is always feasible for the rows as relaxed.
+//! a solution that satisfies every row of the level and above to the QP's feasibility
+//! tolerance ([`FEAS_TOL`], checked on every inactive row, including those the iteration
+//! skips as dependent, see `rows_hold`). The upper end of the bracket is the largest
+//! normalised violation of the level at the projection onto the levels above it (feasible by
+//! construction), and the bisection stops when the bracket is below [`RELAX_RTOL`] of it.
+//! The `t` returned is the upper end of the last bracket raised by the tolerance that its
+//! solution was accepted with (`FEAS_TOL (|bᵢ|/‖aᵢ‖ + 2(‖u‖₁ + ‖k‖₁))`, the largest over
+//! the level's rows, a few 1e-11 for data of order 1): at that `t` the accepted solution
+//! satisfies every row of the level exactly, so `t` is not below the exact minimum (to
+//! rounding, and in the safety level to the tolerance that the hard rows hold to), and above
+//! it by at most `RELAX_RTOL` of the upper bracket plus that raise. The result is the
+//! projection onto the rows relaxed by that `t`; if it did not pass the same check (never
+//! seen), the upper end of the bracket itself, whose solution did, is used.
 //!
 //! Hard rows are relaxed only if they contradict each other (for the controller: a Jacobian
 //! so singular that `Jᵀ u` cannot reach the torque box); the controller then clamps the
 //! torque itself, in joint space, where the box always has a point.
 
-use super::{QpSolution, QpStatus, QpWorkspace};
+use super::{QpSolution, QpStatus, QpWorkspace, FEAS_TOL};
 use nalgebra::SVector;
 
 /// Relative width of the final bisection bracket of a relaxation, `2⁻³⁰ ≈ 9.3e-10`: the
-/// relaxation is within this fraction of its upper bracket above the exact minimum (30
+/// relaxation is within this fraction of its upper bracket (plus the raise by the
+/// feasibility tolerance, see the module documentation) above the exact minimum (30
 /// bisection steps). Far below what a 1 ms step resolves, and above the feasibility
 /// tolerance of the QP (`FEAS_TOL` ≈ 9e-13 relative), so that each tested `t` has a
 /// definite answer.
@@ -157,17 +166,66 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
             }
         };
         let (mut t_lo, width) = (0.0, t_hi * RELAX_RTOL);
+        // ‖u‖₁ of the solution accepted at t_hi; at the top, the projection above, which
+        // satisfies the level as relaxed by t_hi exactly.
+        let mut u1 = u.abs().sum();
         while t_hi - t_lo > width {
             let mid = 0.5 * (t_lo + t_hi);
             set(rb, mid);
             *solves += 1;
-            match self.solve(k, &a[..hi], &rb[..hi]).status {
-                QpStatus::Solved => t_hi = mid,
-                QpStatus::Infeasible => t_lo = mid,
+            let status = self.solve(k, &a[..hi], &rb[..hi]).status;
+            match status {
+                QpStatus::Solved if self.rows_hold(k, a, rb, norm, hi) => {
+                    t_hi = mid;
+                    u1 = self.sol.u.abs().sum();
+                }
+                QpStatus::Solved | QpStatus::Infeasible => t_lo = mid,
                 s => return Err(s),
             }
         }
+        // Raise t_hi by the largest violation of a level row that `rows_hold` accepted (in
+        // units of t), so that the rows as relaxed hold exactly at the accepted solution.
+        let c = 2.0 * (u1 + k.abs().sum());
+        let raise = (lo..hi).fold(0.0f64, |r, i| {
+            r.max(FEAS_TOL * ((base[i] + t_hi * norm[i]).abs() / norm[i] + c))
+        });
+        let t = t_hi + raise;
+        set(rb, t);
+        *solves += 1;
+        let status = self.solve(k, &a[..hi], &rb[..hi]).status;
+        if status == QpStatus::Solved && self.rows_hold(k, a, rb, norm, hi) {
+            return Ok(t);
+        }
         set(rb, t_hi);
         Ok(t_hi)
+    }
+
+    /// Whether the last solution satisfies every inactive row of `[0, hi)` to the solver's
+    /// own acceptance, `aᵢ·u − bᵢ ≤ FEAS_TOL (|bᵢ| + 2‖aᵢ‖(‖u‖₁ + ‖k‖₁))` (a zero row is
+    /// measured with `‖aᵢ‖ = 1`; it reaches here only with `bᵢ ≥ 0`, where it holds anyway).
+    ///
+    /// The iteration itself checks this for every row except the active ones (equalities
+    /// of the factorisation) and a dependent row whose violation on the affine set of the
+    /// active rows it takes for rounding noise: that allowance grows with the multipliers
+    /// `r` of `a_p = Σ r_j a_j`, i.e. with the condition of the vertex. Near the exact
+    /// minimum of a relaxation, `NV + 1` rows pass through almost one point, which is
+    /// exactly that case: accepting it would let the bisection settle below the minimum,
+    /// with a row of the level violated by up to that allowance (seen: `t` 2·10⁻¹⁰ below
+    /// the minimum, a row violated by 27 times its tolerance). A bisection step counts as
+    /// feasible only when this holds.
+    fn rows_hold(
+        &self,
+        k: &SVector<f64, NV>,
+        a: &[SVector<f64, NV>],
+        rb: &[f64; MAX],
+        norm: &[f64; MAX],
+        hi: usize,
+    ) -> bool {
+        let sol = &self.sol;
+        let c = 2.0 * (sol.u.abs().sum() + k.abs().sum());
+        (0..hi).all(|i| {
+            sol.active.contains(i)
+                || a[i].dot(&sol.u) - rb[i] <= FEAS_TOL * (rb[i].abs() + c * norm[i])
+        })
     }
 }

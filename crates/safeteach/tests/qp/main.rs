@@ -12,4 +12,5 @@
 mod degenerate;
 mod fuzz;
 mod oracle;
+mod priority;
 mod random;

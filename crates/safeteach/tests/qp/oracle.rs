@@ -62,19 +62,30 @@ pub(crate) fn clarabel_run(
 ) -> (SolverStatus, V) {
     let p = CscMatrix::<f64>::identity(NV);
     let q: Vec<f64> = k.iter().map(|x| -x).collect();
-    let rows: Vec<[f64; NV]> = a.iter().map(|r| std::array::from_fn(|j| r[j])).collect();
+    let rows: Vec<Vec<f64>> = a.iter().map(|r| r.iter().copied().collect()).collect();
+    let (status, x, _) = clarabel_general(&p, &q, &rows, b, settings);
+    (status, V::from_column_slice(&x))
+}
+
+/// Clarabel on `min ½xᵀPx + qᵀx s.t. rows·x ≤ b` (each of `rows` as long as `q`): status,
+/// primal `x` and dual `z ≥ 0`.
+pub(crate) fn clarabel_general(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    rows: &[Vec<f64>],
+    b: &[f64],
+    settings: DefaultSettings<f64>,
+) -> (SolverStatus, Vec<f64>, Vec<f64>) {
     let am = if rows.is_empty() {
-        CscMatrix::<f64>::zeros((0, NV))
+        CscMatrix::<f64>::zeros((0, q.len()))
     } else {
-        CscMatrix::from(&rows)
+        CscMatrix::from(rows)
     };
-    let cones = [NonnegativeConeT(a.len())];
-    let mut solver = DefaultSolver::new(&p, &q, &am, b, &cones, settings).unwrap();
+    let cones = [NonnegativeConeT(rows.len())];
+    let mut solver = DefaultSolver::new(p, q, &am, b, &cones, settings).unwrap();
     solver.solve();
-    (
-        solver.solution.status,
-        V::from_column_slice(&solver.solution.x),
-    )
+    let sol = &solver.solution;
+    (sol.status, sol.x.clone(), sol.z.clone())
 }
 
 /// Clarabel on `min ½‖u−k‖² s.t. A u ≤ b`, i.e. `½uᵀIu − kᵀu`, `A u + s = b`, `s ≥ 0`.
@@ -85,16 +96,35 @@ pub(crate) fn clarabel_run(
 /// with and without equilibration, then 1e-13, then 1e-12, until a run ends `Solved`; only
 /// Clarabel's own status decides which run is used.
 pub(crate) fn clarabel(k: &V, a: &[V], b: &[f64]) -> (SolverStatus, V) {
-    let mut out = (SolverStatus::Unsolved, V::zeros());
-    for tol in [1e-14, 1e-13, 1e-12] {
+    clarabel_ladder(|settings| clarabel_run(k, a, b, settings))
+}
+
+/// The tolerance ladder of [`clarabel`] for any problem: `run` with each setting until
+/// Clarabel reports `Solved` (the last run's result otherwise).
+pub(crate) fn clarabel_ladder<X>(
+    run: impl FnMut(DefaultSettings<f64>) -> (SolverStatus, X),
+) -> (SolverStatus, X) {
+    let (status, x, _) = clarabel_ladder_tols(&[1e-14, 1e-13, 1e-12], run);
+    (status, x)
+}
+
+/// [`clarabel_ladder`] over the tolerances `tols` (each with and without equilibration);
+/// also returns the tolerance of the run used.
+pub(crate) fn clarabel_ladder_tols<X>(
+    tols: &[f64],
+    mut run: impl FnMut(DefaultSettings<f64>) -> (SolverStatus, X),
+) -> (SolverStatus, X, f64) {
+    let mut out = None;
+    for &tol in tols {
         for equilibrate in [true, false] {
-            out = clarabel_run(k, a, b, clarabel_settings(tol, equilibrate));
-            if out.0 == SolverStatus::Solved {
-                return out;
+            let (status, x) = run(clarabel_settings(tol, equilibrate));
+            if status == SolverStatus::Solved {
+                return (status, x, tol);
             }
+            out = Some((status, x, tol));
         }
     }
-    out
+    out.expect("the ladder has runs")
 }
 
 /// Clarabel's verdict on feasibility, with its default (1e-8) tolerances, which is the
@@ -121,7 +151,12 @@ pub(crate) fn objective(k: &V, u: &V) -> f64 {
 
 /// Scaled KKT residuals of `sol`, evaluated from the original data (independent of the
 /// solver's own bookkeeping). Returns (stationarity, primal, dual, complementarity).
-pub(crate) fn kkt(k: &V, a: &[V], b: &[f64], sol: &Sol) -> [f64; 4] {
+pub(crate) fn kkt<const MX: usize>(
+    k: &V,
+    a: &[V],
+    b: &[f64],
+    sol: &QpSolution<NV, MX>,
+) -> [f64; 4] {
     let u = &sol.u;
     let mut g = u - k;
     let mut lam_scale = 0.0f64;
@@ -145,7 +180,13 @@ pub(crate) fn kkt(k: &V, a: &[V], b: &[f64], sol: &Sol) -> [f64; 4] {
     [stat, primal, dual, compl]
 }
 
-pub(crate) fn assert_kkt(k: &V, a: &[V], b: &[f64], sol: &Sol, what: &str) {
+pub(crate) fn assert_kkt<const MX: usize>(
+    k: &V,
+    a: &[V],
+    b: &[f64],
+    sol: &QpSolution<NV, MX>,
+    what: &str,
+) {
     assert_eq!(sol.status, QpStatus::Solved, "{what}: {sol:?}");
     let r = kkt(k, a, b, sol);
     assert!(
@@ -188,7 +229,12 @@ pub(crate) fn report_deviation(test: &str) {
 /// Smallest positive multiplier `λᵢ‖aᵢ‖` and smallest slack `(bᵢ − aᵢ·u)/‖aᵢ‖` of an
 /// inactive row, relative to the scale `1 + ‖k‖∞ + ‖u‖∞`: how close the instance is to
 /// degenerate (a row active with zero multiplier).
-pub(crate) fn degeneracy(k: &V, a: &[V], b: &[f64], sol: &Sol) -> f64 {
+pub(crate) fn degeneracy<const MX: usize>(
+    k: &V,
+    a: &[V],
+    b: &[f64],
+    sol: &QpSolution<NV, MX>,
+) -> f64 {
     let scale = 1.0 + inf_norm(k) + inf_norm(&sol.u);
     let mut d = f64::INFINITY;
     for (i, ai) in a.iter().enumerate() {
@@ -209,7 +255,24 @@ pub(crate) fn degeneracy(k: &V, a: &[V], b: &[f64], sol: &Sol) -> f64 {
 /// (nalgebra's SVD of the dense active rows): the projection of `k` onto the affine set of
 /// the active rows must reproduce `u`, with multipliers ≥ 0, and satisfy every row. Then
 /// `u` satisfies the KKT conditions, which are sufficient for this convex problem.
-pub(crate) fn svd_certificate(k: &V, a: &[V], b: &[f64], sol: &Sol) -> Result<(), String> {
+pub(crate) fn svd_certificate<const MX: usize>(
+    k: &V,
+    a: &[V],
+    b: &[f64],
+    sol: &QpSolution<NV, MX>,
+) -> Result<(), String> {
+    svd_certificate_tol(k, a, b, sol, 1e-12)
+}
+
+/// [`svd_certificate`] with relative tolerance `tol` (1e-12 there) for the multipliers, the
+/// agreement of the two projections and the rows.
+pub(crate) fn svd_certificate_tol<const MX: usize>(
+    k: &V,
+    a: &[V],
+    b: &[f64],
+    sol: &QpSolution<NV, MX>,
+    tol: f64,
+) -> Result<(), String> {
     let act = sol.active.as_slice();
     let scale = 1.0 + inf_norm(k) + inf_norm(&sol.u);
     let u = if act.is_empty() {
@@ -217,25 +280,33 @@ pub(crate) fn svd_certificate(k: &V, a: &[V], b: &[f64], sol: &Sol) -> Result<()
     } else {
         let n = nalgebra::DMatrix::from_fn(act.len(), NV, |r, c| a[act[r]][c]);
         let rhs = nalgebra::DVector::from_fn(act.len(), |r, _| a[act[r]].dot(k) - b[act[r]]);
-        let gram = &n * n.transpose();
-        let lam = gram
+        // w = Nᵀλ with N w = rhs, as the minimum-norm solution N⁺rhs, and λ from Nᵀλ = w:
+        // two SVDs of the active rows themselves (not of their Gram matrix N Nᵀ, whose
+        // condition is the square of theirs).
+        let w = n
+            .clone()
             .svd(true, true)
             .solve(&rhs, 1e-14)
             .map_err(|e| e.to_string())?;
+        let lam = n
+            .transpose()
+            .svd(true, true)
+            .solve(&w, 1e-14)
+            .map_err(|e| e.to_string())?;
         for (r, l) in lam.iter().enumerate() {
-            if *l < -1e-12 * scale / a[act[r]].norm() {
+            if *l < -tol * scale / a[act[r]].norm() {
                 return Err(format!("multiplier {l:e} of row {}", act[r]));
             }
         }
-        k - n.transpose() * lam
+        k - w
     };
     let du = inf_norm(&(u - sol.u)) / scale;
-    if du > 1e-12 {
+    if du > tol {
         return Err(format!("SVD projection differs by {du:e}"));
     }
     for (i, ai) in a.iter().enumerate() {
         let v = (ai.dot(&u) - b[i]) / (ai.norm() * scale + b[i].abs());
-        if v > 1e-12 {
+        if v > tol {
             return Err(format!("row {i} violated by {v:e}"));
         }
     }
@@ -249,7 +320,13 @@ pub(crate) fn svd_certificate(k: &V, a: &[V], b: &[f64], sol: &Sol) -> Result<()
 /// e.g. a multiplier of 1e-7 on an active row) that exceeds 1e-9 (measured: up to 2e-8 on
 /// ~1 in 10 000 random instances). There the comparison accepts up to 1e-6 provided our
 /// solution passes `svd_certificate`; such instances are counted and reported.
-pub(crate) fn compare_clarabel(k: &V, a: &[V], b: &[f64], sol: &Sol, what: &str) -> (f64, f64) {
+pub(crate) fn compare_clarabel<const MX: usize>(
+    k: &V,
+    a: &[V],
+    b: &[f64],
+    sol: &QpSolution<NV, MX>,
+    what: &str,
+) -> (f64, f64) {
     let (st, x) = clarabel(k, a, b);
     assert!(
         matches!(st, SolverStatus::Solved),
