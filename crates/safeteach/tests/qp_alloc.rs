@@ -81,6 +81,65 @@ fn solving_allocates_nothing_in_process() {
     assert!(counts[solved] > 0 && counts[infeasible] > 0 && counts[invalid] > 0);
 }
 
+/// `solve_prioritized` allocates nothing either, also when it relaxes a level (the
+/// bisection's solves, the bracket and the relaxed right-hand sides live on the stack).
+#[test]
+fn prioritized_solving_allocates_nothing_in_process() {
+    let problems = prioritized_problems();
+    let mut ws = QpWorkspace::<NV, MAX>::new();
+    let mut relaxed = [0usize; 2];
+    let info = measure(|| {
+        for _round in 0..3 {
+            for (k, a, b, n_hard) in &problems {
+                let p = black_box(&mut ws).solve_prioritized(k, a, b, *n_hard);
+                assert_eq!(p.status, QpStatus::Solved);
+                relaxed[0] += usize::from(p.hard_relaxation > 0.0);
+                relaxed[1] += usize::from(p.safety_relaxation > 0.0);
+            }
+        }
+    });
+    assert_eq!(
+        info.count_total, 0,
+        "solve_prioritized allocated {} times",
+        info.count_total
+    );
+    // Both levels were relaxed inside the counted region.
+    assert!(relaxed[0] > 0 && relaxed[1] > 0, "{relaxed:?}");
+}
+
+/// Stacks of `MAX` rows as the controller builds them: 12 hard rows (a torque box
+/// `lo ≤ Jᵀu ≤ hi`) and 4 safety rows, two of which contradict each other (`a·u ≤ −1`,
+/// `−a·u ≤ −1`), so that the safety level is relaxed; in every fourth stack a zero hard row
+/// with `b < 0` makes the hard level contradict itself too.
+fn prioritized_problems() -> Vec<(V, Vec<V>, Vec<f64>, usize)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut problems = Vec::new();
+    for t in 0..40 {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        for _ in 0..NV {
+            let r = V::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            a.extend([r, -r]);
+            b.extend([rng.random_range(0.5..2.0), rng.random_range(0.5..2.0)]);
+        }
+        if t % 4 == 0 {
+            a[0] = V::zeros();
+            b[0] = -0.5;
+        }
+        let n_hard = a.len();
+        let d = V::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        a.extend([d, -d]);
+        b.extend([-1.0, -1.0]);
+        for _ in 0..MAX - a.len() {
+            a.push(V::from_fn(|_, _| rng.random_range(-1.0..1.0)));
+            b.push(rng.random_range(0.0..1.0));
+        }
+        let k = V::from_fn(|_, _| rng.random_range(-3.0..3.0));
+        problems.push((k, a, b, n_hard));
+    }
+    problems
+}
+
 /// The workspace and the solution own no heap memory at all (no drop glue).
 #[test]
 fn workspace_and_solution_own_no_heap_memory() {
@@ -126,13 +185,15 @@ fn marker(text: &str) {
     let _ = std::io::stderr().write_all(&line[..=n]);
 }
 
-/// Runs in the child process only (under valgrind): the solves between the markers.
+/// Runs in the child process only (under valgrind): the solves between the markers (also
+/// `solve_prioritized` on stacks that relax a level).
 #[test]
 fn child_solves_between_markers() {
     if std::env::var_os(CHILD_ENV).is_none() {
         return;
     }
     let problems = problems();
+    let prioritized = prioritized_problems();
     let mut ws = QpWorkspace::<NV, MAX>::new();
     let mut counts = [0usize; 4];
     // valgrind counts the whole process, and libtest's main thread allocates a little
@@ -151,6 +212,10 @@ fn child_solves_between_markers() {
             for st in [s, w] {
                 counts[st as usize] += 1;
             }
+        }
+        for (k, a, b, n_hard) in &prioritized {
+            let p = black_box(&mut ws).solve_prioritized(k, a, b, *n_hard);
+            counts[p.status as usize] += 1;
         }
         black_box(QpWorkspace::<NV, MAX>::new());
     }

@@ -25,9 +25,12 @@
 //! the level's rows, a few 1e-11 for data of order 1): at that `t` the accepted solution
 //! satisfies every row of the level exactly, so `t` is not below the exact minimum (to
 //! rounding, and in the safety level to the tolerance that the hard rows hold to), and above
-//! it by at most `RELAX_RTOL` of the upper bracket plus that raise. The result is the
-//! projection onto the rows relaxed by that `t`; if it did not pass the same check (never
-//! seen), the upper end of the bracket itself, whose solution did, is used.
+//! it by at most `RELAX_RTOL` of the upper bracket plus that raise; a little more where a
+//! step just above the minimum ends at a degenerate vertex and the iteration skips a
+//! dependent row there as noise, which `rows_hold` rejects (seen: 4·10⁻¹⁰ above the minimum,
+//! for a bracket of 2·10⁻⁹). The result is the projection onto the rows relaxed by that `t`,
+//! every row satisfied to `FEAS_TOL`; if it did not pass the same check (never seen), the
+//! upper end of the bracket itself, whose solution did, is used.
 //!
 //! Hard rows are relaxed only if they contradict each other (for the controller: a Jacobian
 //! so singular that `Jᵀ u` cannot reach the torque box); the controller then clamps the

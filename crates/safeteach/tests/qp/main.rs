@@ -8,6 +8,7 @@
 //! | `random.rs` | 10 000 random feasible instances against Clarabel |
 //! | `degenerate.rs` | duplicate, parallel, zero and vertex rows, extreme norms, equalities, infeasibility, warm starts |
 //! | `fuzz.rs` | invalid input, the iteration bound, and property tests on wild values |
+//! | `priority.rs` | the two priority levels (`solve_prioritized`): 10 000 random stacks against Clarabel (relaxed levels as its linear programme, then the projection), edge cases |
 
 mod degenerate;
 mod fuzz;

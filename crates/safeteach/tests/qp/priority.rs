@@ -50,14 +50,15 @@ struct Lp {
 ///
 /// Its accuracy is bounded from Clarabel's output `(x, z ≥ 0)` by the two sides of weak
 /// duality, evaluated here and not taken from Clarabel's own report (so it holds whatever
-/// Clarabel's status): `x` violates the rows by
-/// at most `v = max(0, A x − b)`, so it is feasible for `b + v` and `t ≥ t* − zᵀv`; the dual
-/// objective `−bᵀz` of the multipliers, whose dual residual is `r = q + Aᵀz`, is below
-/// `t* + ‖r‖‖x*‖`, so `t − t* ≤ (t + bᵀz) + ‖r‖‖x*‖`. Both use Clarabel's `(x, z)` in place of
-/// the exact optimal pair (the latter is not known), hence a factor 2, plus the rounding of
-/// the sums evaluated here (`(m + NV)ε` times the sums of the magnitudes of their terms). The ladder goes on to 1e-11 and 1e-10 here: with the hard rows
-/// relaxed to a slab of width ~1e-9, Clarabel stalls at 1e-12 (`AlmostSolved`, seen in 1 of
-/// 300 stacks) and the accuracy bound follows the tolerance it reached.
+/// Clarabel's status): `x` violates the rows by at most `v = max(0, A x − b)`, so it is
+/// feasible for `b + v` and `t ≥ t* − zᵀv`; the dual objective `−bᵀz` of the multipliers,
+/// whose dual residual is `r = q + Aᵀz`, is below `t* + ‖r‖‖x*‖`, so
+/// `t − t* ≤ (t + bᵀz) + ‖r‖‖x*‖`. Both use Clarabel's `(x, z)` in place of the exact optimal
+/// pair (the latter is not known), hence a factor 2, plus the rounding of the sums evaluated
+/// here (`(m + NV)ε` times the sums of the magnitudes of their terms). The ladder goes on to
+/// 1e-11 and 1e-10 (`RELAXED_TOLS`): with the hard rows relaxed to a slab of width ~1e-9,
+/// Clarabel stalls at 1e-12 (`AlmostSolved`, seen in 1 of 300 stacks), and the accuracy bound
+/// follows what the run used reached.
 fn clarabel_relaxation(above: &[V], b_above: &[f64], level: &[V], b_level: &[f64]) -> Lp {
     let p = CscMatrix::<f64>::zeros((NV + 1, NV + 1));
     let mut q = vec![0.0; NV + 1];
@@ -133,15 +134,17 @@ const RELAXED_TOLS: [f64; 5] = [1e-14, 1e-13, 1e-12, 1e-11, 1e-10];
 /// (seen: 3e-9 at 1e-10, 5e-10 at 1e-11). Where no run converges, or one is further off on
 /// such a sliver (smallest multiplier or slack below 1e-4 of the scale), our solution must
 /// pass the independent SVD certificate of `svd_certificate` (to the tolerance derived
-/// below) and lie within 1e-6 of
-/// Clarabel's last iterate, as `compare_clarabel` excuses nearly degenerate instances; such
-/// stacks are counted.
+/// below) and lie within 1e-6 of Clarabel's last iterate, as `compare_clarabel` excuses
+/// nearly degenerate instances; such stacks are counted.
 fn compare_relaxed_projection(k: &V, a: &[V], rb: &[f64], sol: &PSol, what: &str, st: &mut Stats) {
     let (status, x, tol) = clarabel_ladder_tols(&RELAXED_TOLS, |s| clarabel_run(k, a, rb, s));
     let du = inf_norm(&(sol.u - x)) / (1.0 + inf_norm(&sol.u));
     st.qp_loose += usize::from(status != SolverStatus::Solved || tol > 1e-12);
     if status == SolverStatus::Solved && du <= AGREE * (tol / 1e-12).max(1.0) {
         st.du_relaxed = st.du_relaxed.max(du);
+        if tol <= 1e-12 {
+            st.du_relaxed_tight = st.du_relaxed_tight.max(du);
+        }
         return;
     }
     let degeneracy = degeneracy(k, a, rb, sol);
@@ -276,7 +279,8 @@ fn stack(rng: &mut ChaCha8Rng) -> Stack {
     let mut safety: Vec<(V, f64)> = Vec::new();
     for _ in 0..rng.random_range(1..=4) {
         let dir = rand_vec(rng, 1.0).normalize();
-        // dir·u = (J⁻ᵀ... ) : dir·u = g·τ with g = (Jᵀ)⁻ᵀ dir over the box τ_c ± τ_w.
+        // dir·u = g·τ with g = (Jᵀ)⁻ᵀdir: over the box τ_c ± τ_w it reaches Σ|g_j|w_j
+        // below dir·u_c.
         let g = jt_inv.transpose() * dir;
         let reach = g.abs().dot(&tau_w);
         let row = dir * log_uniform(rng, 0.1, 10.0);
@@ -350,6 +354,8 @@ struct Stats {
     hard_rows: f64,
     safety_rows: f64,
     du_feasible: f64,
+    /// Relaxed projections: largest deviation where Clarabel converged to 1e-12, and overall.
+    du_relaxed_tight: f64,
     du_relaxed: f64,
     /// Relaxed projections confirmed by the SVD certificate instead, and their largest
     /// distance from Clarabel's iterate.
@@ -498,8 +504,9 @@ fn agrees_with_clarabel_on_random_stacks() {
     eprintln!(
         "{} stacks: {} relaxed ({} with contradicting hard rows); t vs Clarabel's t*: at most \
          {:.2e} below, {:.3} final brackets above (Clarabel's accuracy bound at most {:.1e}, \
-         loosest tolerance reached {:.0e}, {} programmes above 1e-12 or unconverged); rows: hard {:.3}, safety {:.3} of their tolerance; \
-         max |u − u_clarabel| {:.2e} feasible, {:.2e} relaxed ({} converged above 1e-12 only), \
+         loosest tolerance reached {:.0e}, {} programmes above 1e-12 or unconverged); rows: \
+         hard {:.3}, safety {:.3} of their tolerance; max |u − u_clarabel| {:.2e} feasible, relaxed {:.2e} (Clarabel to 1e-12), {:.2e} \
+         (all; {} converged above 1e-12 only), \
          {:.2e} in {} relaxed stacks certified instead; {} solves, at most {} per stack",
         st.n,
         st.relaxed,
@@ -512,6 +519,7 @@ fn agrees_with_clarabel_on_random_stacks() {
         st.hard_rows,
         st.safety_rows,
         st.du_feasible,
+        st.du_relaxed_tight,
         st.du_relaxed,
         st.qp_loose,
         st.du_certified,
@@ -536,5 +544,197 @@ fn agrees_with_clarabel_on_random_stacks() {
         st.certified * 250 <= st.n,
         "{} relaxed stacks certified",
         st.certified
+    );
+}
+
+/// Unit vector `e_i`.
+fn e(i: usize) -> V {
+    V::from_fn(|r, _| if r == i { 1.0 } else { 0.0 })
+}
+
+/// `t` is the exact minimum `t_star` of its level (known by construction) up to what the
+/// bisection guarantees: at most one final bracket `RELAX_RTOL · t_up` above, plus the raise
+/// by the feasibility tolerance (`FEAS_TOL(|b|/‖a‖ + 2(‖u‖₁ + ‖k‖₁))`, bounded here with
+/// `b_max`, the largest `|bᵢ|/‖aᵢ‖` of the relaxed rows, and a factor 2), and not below it.
+fn assert_exact_min(t: f64, t_star: f64, t_up: f64, b_max: f64, k: &V, u: &V, what: &str) {
+    let raise = FEAS_TOL * (b_max + 2.0 * (u.abs().sum() + k.abs().sum()));
+    let above = RELAX_RTOL * t_up + 2.0 * raise;
+    assert!(
+        t >= t_star && t - t_star <= above,
+        "{what}: t = {t:e}, exact minimum {t_star:e}, allowed above {above:e}"
+    );
+}
+
+/// Two opposite rows `u₀ ≤ −1`, `u₀ ≥ 1` and `2u₁ ≤ 2`: the smallest uniform relaxation is
+/// `t = 1` (`u₀ ≤ t − 1`, `u₀ ≥ 1 − t`), and the projection of `k` onto the rows relaxed by
+/// `t` is `(t − 1, 1 + t, k₂, …)` (`k₀ = 0.3 > t − 1`, `k₁ = 5 > 1 + t`). The upper bracket is
+/// the largest normalised violation at `k`, `(2·5 − 2)/2 = 4`.
+fn opposite_rows() -> (V, Vec<V>, Vec<f64>) {
+    let k = V::from_column_slice(&[0.3, 5.0, 1.0, -1.0, 2.0, 0.5]);
+    (k, vec![e(0), -e(0), e(1) * 2.0], vec![-1.0, -1.0, 2.0])
+}
+
+fn assert_opposite_rows_solution(t: f64, u: &V, k: &V, what: &str) {
+    let want = V::from_column_slice(&[t - 1.0, 1.0 + t, k[2], k[3], k[4], k[5]]);
+    // The projection is exact to rounding of `1 + t` and `(2 + 2t)/2`.
+    assert!(
+        same_u(u, &want, 4.0 * f64::EPSILON),
+        "{what}: u = {u:?}, want {want:?}"
+    );
+}
+
+/// With `n_hard = 0` only the safety level is relaxed, with `n_hard = m` only the hard level.
+#[test]
+fn with_one_level_only_that_level_is_relaxed() {
+    let (k, a, b) = opposite_rows();
+    for (n_hard, what) in [(0, "n_hard = 0"), (a.len(), "n_hard = m")] {
+        let mut ws = PWs::new();
+        let p = ws.solve_prioritized(&k, &a, &b, n_hard);
+        assert_eq!(p.status, QpStatus::Solved, "{what}: {p:?}");
+        let (t, other) = if n_hard == 0 {
+            (p.safety_relaxation, p.hard_relaxation)
+        } else {
+            (p.hard_relaxation, p.safety_relaxation)
+        };
+        assert_eq!(other, 0.0, "{what}: {p:?}");
+        let u = ws.solution().u;
+        assert_exact_min(t, 1.0, 4.0, 1.0, &k, &u, what);
+        assert_opposite_rows_solution(t, &u, &k, what);
+    }
+}
+
+/// Contradicting hard rows are relaxed first; the safety level is then relaxed against the
+/// relaxed hard rows: hard `u₀ ≤ −1`, `u₀ ≥ 1` (`t_H = 1`, so `u₀ ≥ 1 − t_H ≈ 0`), safety
+/// `u₀ ≤ −0.5` (`t_S = 0.5 + (1 − t_H)`, exactly, against the hard rows as relaxed) and
+/// `u₁ ≤ 2` (relaxed to `2 + t_S`).
+#[test]
+fn the_safety_level_is_relaxed_below_the_relaxed_hard_rows() {
+    let k = V::from_column_slice(&[0.3, 5.0, 1.0, -1.0, 2.0, 0.5]);
+    let a = [e(0), -e(0), e(0), e(1)];
+    let b = [-1.0, -1.0, -0.5, 2.0];
+    let mut ws = PWs::new();
+    let p = ws.solve_prioritized(&k, &a, &b, 2);
+    assert_eq!(p.status, QpStatus::Solved, "{p:?}");
+    let u = ws.solution().u;
+    // Upper brackets: 1.3 at k for the hard rows; at the projection onto them, u₀ ≈ 0,
+    // the safety rows are violated by 0.5 and 3.
+    let th = p.hard_relaxation;
+    assert_exact_min(th, 1.0, 1.3, 1.0, &k, &u, "hard");
+    assert_exact_min(p.safety_relaxation, 1.5 - th, 3.0, 2.0, &k, &u, "safety");
+    // u₀ lies between 1 − t_H and min(t_H − 1, t_S − 0.5): |u₀| is at most 3 brackets of
+    // 2⁻³⁰ plus the raises (~1e-11).
+    assert!(u[0].abs() <= 4.0 * RELAX_RTOL, "u = {u:?}");
+    assert!(
+        (u[1] - (2.0 + p.safety_relaxation)).abs() <= 8.0 * f64::EPSILON,
+        "u = {u:?}"
+    );
+}
+
+/// A zero row with `b < 0` is relaxed in the units of its `b` (norm 1): `0 ≤ −0.5 + t`
+/// needs `t = 0.5`; the other safety row `u₁ ≤ 2` is then relaxed to `2.5`, and a zero row
+/// with `b ≥ 0` changes nothing. The same rows in the hard level give `t_H = 0.5`.
+#[test]
+fn a_zero_row_with_negative_b_is_relaxed_by_its_b() {
+    let k = V::from_column_slice(&[3.0, 3.0, 0.0, 0.0, 0.0, 0.0]);
+    let a = [e(0), V::zeros(), e(1), V::zeros()];
+    let b = [1.0, -0.5, 2.0, 0.25];
+    for (n_hard, what) in [(1, "zero row in the safety level"), (0, "no hard rows")] {
+        let mut ws = PWs::new();
+        let p = ws.solve_prioritized(&k, &a, &b, n_hard);
+        assert_eq!(p.status, QpStatus::Solved, "{what}: {p:?}");
+        assert_eq!(p.hard_relaxation, 0.0, "{what}");
+        let u = ws.solution().u;
+        // Upper bracket: at the projection onto the hard row (u₀ = 1) or at k, the largest
+        // normalised violation is that of u₀ ≤ 1 (2, without hard rows) or of u₁ ≤ 2 (1).
+        let t_up = if n_hard == 1 { 1.0 } else { 2.0 };
+        let t = p.safety_relaxation;
+        assert_exact_min(t, 0.5, t_up, 2.0, &k, &u, what);
+        let u0 = if n_hard == 1 { 1.0 } else { 1.0 + t };
+        let want = V::from_column_slice(&[u0, 2.0 + t, 0.0, 0.0, 0.0, 0.0]);
+        assert!(same_u(&u, &want, 4.0 * f64::EPSILON), "{what}: u = {u:?}");
+    }
+    // In the hard level: t_H = 0.5 relaxes u₀ ≤ 1 to 1.5 as well; the safety row holds.
+    let mut ws = PWs::new();
+    let p = ws.solve_prioritized(&k, &a, &b, 2);
+    assert_eq!(p.status, QpStatus::Solved, "{p:?}");
+    assert_eq!(p.safety_relaxation, 0.0);
+    let u = ws.solution().u;
+    assert_exact_min(
+        p.hard_relaxation,
+        0.5,
+        2.0,
+        1.0,
+        &k,
+        &u,
+        "zero row in the hard level",
+    );
+    let want = V::from_column_slice(&[1.0 + p.hard_relaxation, 2.0, 0.0, 0.0, 0.0, 0.0]);
+    assert!(same_u(&u, &want, 4.0 * f64::EPSILON), "u = {u:?}");
+}
+
+/// When every row holds, `solve_prioritized` is `solve_warm`, bit for bit, over a sequence
+/// (so that the warm starts agree too): the random stacks whose rows all hold (checked on a
+/// third workspace first) and the random feasible instances of `oracle.rs` with random
+/// `n_hard`.
+#[test]
+fn all_feasible_is_bit_identical_to_solve_warm() {
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let (mut prioritized, mut warm, mut probe) = (PWs::new(), PWs::new(), PWs::new());
+    let mut compared = 0;
+    for t in 0..1000 {
+        let (k, a, b, n_hard) = if t % 2 == 0 {
+            let s = stack(&mut rng);
+            (s.k, s.a, s.b, s.n_hard)
+        } else {
+            let (k, a, b, _) = random_instance(&mut rng);
+            let n_hard = rng.random_range(0..=a.len());
+            (k, a, b, n_hard)
+        };
+        if probe.solve(&k, &a, &b).status != QpStatus::Solved {
+            continue;
+        }
+        let p = prioritized.solve_prioritized(&k, &a, &b, n_hard);
+        let w = *warm.solve_warm(&k, &a, &b);
+        let want = Prioritized {
+            status: QpStatus::Solved,
+            hard_relaxation: 0.0,
+            safety_relaxation: 0.0,
+            solves: 1,
+        };
+        assert_eq!(p, want, "case {t}");
+        // `{:?}` prints every f64 so that it reads back to the same bits (and −0 as −0).
+        assert_eq!(
+            format!("{:?}", prioritized.solution()),
+            format!("{w:?}"),
+            "case {t}"
+        );
+        compared += 1;
+    }
+    assert!(compared > 600, "{compared} feasible cases");
+}
+
+#[test]
+fn invalid_input_is_reported() {
+    let (k, a, b) = opposite_rows();
+    let mut ws = PWs::new();
+    assert_eq!(
+        ws.solve_prioritized(&k, &a, &b, 4).status,
+        QpStatus::InvalidInput
+    );
+    assert_eq!(
+        ws.solve_prioritized(&k, &a, &b[..2], 0).status,
+        QpStatus::InvalidInput
+    );
+    let many = vec![e(0); PMAX + 1];
+    let bm = vec![1.0; PMAX + 1];
+    assert_eq!(
+        ws.solve_prioritized(&k, &many, &bm, 0).status,
+        QpStatus::InvalidInput
+    );
+    let mut bad = b.clone();
+    bad[2] = f64::NAN;
+    assert_eq!(
+        ws.solve_prioritized(&k, &a, &bad, 1).status,
+        QpStatus::InvalidInput
     );
 }
