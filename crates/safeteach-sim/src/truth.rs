@@ -477,10 +477,7 @@ mod tests {
         let v = truth(&[0.2; 4], &s).safety();
         assert!(!v.is_safe());
         assert!(matches!(v.failures[..], [Unsafe::Fault(at, _)] if at.step == 2));
-        assert_eq!(
-            v.reason(),
-            "step at t = 0.002 s ended in status fault:qp"
-        );
+        assert_eq!(v.reason(), "step at t = 0.002 s ended in status fault:qp");
     }
 
     #[test]

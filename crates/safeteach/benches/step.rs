@@ -86,7 +86,14 @@ fn bench(c: &mut Criterion) {
     compute_control_terms(&m, &mut d, &q, &qd);
     let Obstacle::Sphere(sphere) = near;
     let kd = Vec6::new(0.0, 60.0, 0.0, 0.1, 0.0, 0.0);
-    let st = BarrierState::new(DynamicsForm::Exact, 2.0, &d, kd, &Vec6::zeros(), &Vec6::zeros());
+    let st = BarrierState::new(
+        DynamicsForm::Exact,
+        2.0,
+        &d,
+        kd,
+        &Vec6::zeros(),
+        &Vec6::zeros(),
+    );
     c.bench_function("stage/barrier", |b| {
         b.iter(|| {
             black_box(sphere_row(

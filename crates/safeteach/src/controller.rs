@@ -515,7 +515,9 @@ impl<const N: usize> Controller<N> {
             let mut h_min = f64::INFINITY;
             for j in 0..N {
                 let margin = if robust {
-                    (0..N).map(|i| minv[(j, i)].abs() * self.torque_error[i]).sum()
+                    (0..N)
+                        .map(|i| minv[(j, i)].abs() * self.torque_error[i])
+                        .sum()
                 } else {
                     0.0
                 };

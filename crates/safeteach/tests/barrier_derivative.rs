@@ -47,11 +47,10 @@ fn hdot_prediction_matches_the_trajectory() {
         };
         // The prediction each form's rows are built on, at this state (before `d` is reused
         // for the trajectories).
-        let states = DynamicsForm::ALL
-            .map(|f| {
-                let z = Vec6::zeros();
-                BarrierState::new(f, Settings::default().kinematic_mass, &d, z, &z, &z)
-            });
+        let states = DynamicsForm::ALL.map(|f| {
+            let z = Vec6::zeros();
+            BarrierState::new(f, Settings::default().kinematic_mass, &d, z, &z, &z)
+        });
         // A control u (forces up to 30 N, moments up to 2 Nm), applied as τ = Jᵀ(u + G_ξ).
         let mut u = g.vec6(30.0);
         for i in 3..6 {

@@ -161,7 +161,7 @@ pub fn operational_space<const N: usize>(
 /// Returns `false` (outputs unchanged) if the mass matrix has no factor or the data are not
 /// finite.
 pub fn damped_inverse<const N: usize>(data: &mut Data<N>, max_condition: f64) -> bool {
-    if !data.mass_chol_ok || !(max_condition > 1.0) {
+    if !data.mass_chol_ok || max_condition.is_nan() || max_condition <= 1.0 {
         return false;
     }
     let j = data.jacobian;

@@ -188,7 +188,12 @@ mod tests {
             let fd = (braking_barrier(s + d, 0.0, a, tr).0 - braking_barrier(s - d, 0.0, a, tr).0)
                 / (2.0 * d);
             let (_, slope) = braking_barrier(s, 0.0, a, tr);
-            let tol = 1e-6 * slope.max(1.0) + if s.abs() < d { curvature * d / 2.0 } else { 0.0 };
+            let tol = 1e-6 * slope.max(1.0)
+                + if s.abs() < d {
+                    curvature * d / 2.0
+                } else {
+                    0.0
+                };
             assert!((fd - slope).abs() < tol, "s={s}: {fd} vs {slope}");
         }
         assert_eq!(braking_barrier(0.0, 0.0, a, tr).1, 1.0 / tr);

@@ -27,7 +27,11 @@ fn every_field_poisoned_with_every_value_gives_a_safe_command_and_recovers() {
                 let flags = cmd.record.flags;
                 if field < 12 {
                     // q or q̇ not finite, or beyond any arm's (|v| ≥ 10⁶): the one fault.
-                    assert_eq!(status, StepStatus::Fault(FaultReason::InvalidState), "{what}");
+                    assert_eq!(
+                        status,
+                        StepStatus::Fault(FaultReason::InvalidState),
+                        "{what}"
+                    );
                 } else {
                     assert!(!is_fault(status), "{what}: {}", status.as_str());
                     let expected = match field {
@@ -94,7 +98,11 @@ fn poisoned_step(
             "{what}"
         );
     } else {
-        assert!(!is_fault(cmd.record.status), "{what}: {}", cmd.record.status.as_str());
+        assert!(
+            !is_fault(cmd.record.status),
+            "{what}: {}",
+            cmd.record.status.as_str()
+        );
     }
     (cmd.record.status, what)
 }

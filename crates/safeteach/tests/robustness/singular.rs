@@ -37,8 +37,15 @@ fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<Joi
         worst = worst.max(cond);
         if cond > fault_above {
             // Beyond max_jacobian_condition: the damped inverse, the rows kept, no fault.
-            assert!(!is_fault(r.status), "{what}: {} at cond {cond:e}", r.status.as_str());
-            assert!(r.flags.contains(StepFlag::SingularJacobian), "{what}: cond {cond:e}");
+            assert!(
+                !is_fault(r.status),
+                "{what}: {} at cond {cond:e}",
+                r.status.as_str()
+            );
+            assert!(
+                r.flags.contains(StepFlag::SingularJacobian),
+                "{what}: cond {cond:e}"
+            );
             assert!(r.h[0].is_finite() && r.kd.iter().all(|x| x.is_finite()));
             faults += 1;
         } else {
