@@ -12,8 +12,9 @@
 //!    hard torque and torque-rate rows, one barrier row (42)–(44) per obstacle in the chosen
 //!    dynamics form, and the joint position and velocity barriers (`barrier/joint.rs`), every
 //!    barrier tightened by the robust margin of the external-torque error;
-//! 5. `qp`: the projection QP (45)–(47) with the two priority levels (`qp/priority.rs`), the
-//!    force corrected first and the moment too only when the force alone cannot meet the rows;
+//! 5. `qp`: the projection QP (45)–(47) of the paper over the obstacle rows, then, only when
+//!    that violates a limit, the smallest torque correction in the kinetic-energy metric that
+//!    meets every row with the two priority levels (`qp/priority.rs`);
 //! 6. `booking`: the compliance variation (48)–(51) booked with the tank (57)–(67) by the ports
 //!    of the impedance (the correction's power booked directly when no variation can be paid),
 //!    `α` and the Lyapunov function (52)–(54);
@@ -31,7 +32,7 @@ use crate::barrier::sphere::{barrier_values, sphere_row};
 use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
 use crate::pose_error::pose_error;
-use crate::qp::{Prioritized, QpStatus, QpWorkspace};
+use crate::qp::{Prioritized, QpSolution, QpStatus, QpWorkspace};
 use crate::settings::{DynamicsForm, Obstacle, Settings};
 use crate::status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 use crate::step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};
@@ -109,6 +110,10 @@ struct StepState {
     u: Vec6,
     /// Correction `Δu = u* − k^d` `[N; Nm]`.
     du: Vec6,
+    /// The paper's projection `u_A` (stage 5 A) `[N; Nm]`.
+    u_a: Vec6,
+    /// The limits' torque correction `Δτ` (stage 5 B) (Nm).
+    dtau: [f64; MAX_JOINTS],
 }
 
 impl StepState {
@@ -130,6 +135,8 @@ impl StepState {
             kd: z,
             u: z,
             du: z,
+            u_a: z,
+            dtau: [0.0; MAX_JOINTS],
         }
     }
 }
@@ -152,7 +159,14 @@ pub struct Controller<const N: usize> {
     obstacles: Vec<Obstacle>,
     /// The limit rows' data (`None` when `settings.limits.enabled` is false).
     limits: Option<JointLimitModel<N>>,
+    /// The paper's projection (obstacle rows) and the limits' projection (all rows).
     qp: QpWorkspace<6, QP_CAPACITY>,
+    qp_limits: QpWorkspace<6, QP_CAPACITY>,
+    /// The limits' projection's rows in `y = L⁻¹Δτ`.
+    limit_a: [Vec6; QP_CAPACITY],
+    limit_b: [f64; QP_CAPACITY],
+    /// `Δρ` of each obstacle row (the row's coefficient on `−v̇`).
+    obstacle_dr: [Vector3<f64>; MAX_OBSTACLES],
     /// The rows in `u` (all six columns), in priority order: hard rows, obstacles, joints.
     rows_a: [Vec6; QP_CAPACITY],
     rows_b: [f64; QP_CAPACITY],
@@ -219,6 +233,10 @@ impl<const N: usize> Controller<N> {
             obstacles: obstacles.to_vec(),
             limits,
             qp: QpWorkspace::new(),
+            qp_limits: QpWorkspace::new(),
+            limit_a: [Vec6::zeros(); QP_CAPACITY],
+            limit_b: [0.0; QP_CAPACITY],
+            obstacle_dr: [Vector3::zeros(); MAX_OBSTACLES],
             rows_a: [Vec6::zeros(); QP_CAPACITY],
             rows_b: [0.0; QP_CAPACITY],
             force_a: [Vec6::zeros(); QP_CAPACITY],
@@ -481,6 +499,7 @@ impl<const N: usize> Controller<N> {
                 Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &bs),
             };
             tighten(&mut row, &bs, &self.torque_error);
+            self.obstacle_dr[i] = row.vdot_coefficient;
             self.rows_a[n] = row.a;
             self.rows_b[n] = row.b;
             n += 1;
@@ -540,84 +559,147 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// Stage 5, the QP (47): `u* = argmin ½‖u − k^d‖²` (`Q = I` of (46)) over the rows with
-    /// their priorities (`qp/priority.rs`): the hard rows always, the safety rows relaxed by the
-    /// smallest uniform amount only when they cannot hold within the hard rows. The force is
-    /// corrected first, with `u`'s moment held at `k^d`'s (the rows' moment columns moved into
-    /// `b`); only if that needs a relaxation (or in the exact6 form) are all six components
-    /// free. Warm started and timed; invalid input or the iteration bound is a fault.
+    /// Stage 5, the QP (47) in two projections.
+    ///
+    /// A, the paper's filter: `u_A = argmin ½‖u − k^d‖²` (`Q = I` of (46)) over the obstacle rows,
+    /// the force corrected with `u`'s moment held at `k^d`'s (the rows' moment columns moved into
+    /// `b`; all six components in the exact6 form), the rows relaxed by the smallest uniform
+    /// amount if they contradict each other (`qp/priority.rs`).
+    ///
+    /// B, the robot's limits, only when `u_A` violates one of their rows: the smallest torque
+    /// correction `Δτ` in the metric `Δτᵀ M⁻¹ Δτ` (Gauss's principle of least constraint: the
+    /// smallest change of the joint accelerations in the kinetic-energy metric) that meets the
+    /// hard rows and, with priority below them, every safety row (obstacles and joint limits)
+    /// again. In that metric a joint-limit row corrects its own joint only (`Δτ = −λ e_j`), so a
+    /// braking correction takes energy out of the joint it brakes; with `Q = I` in `u` the
+    /// correction is spread over the arm and can do positive work. Variable `y = L⁻¹Δτ`
+    /// (`M = LLᵀ`), `Δτ = L y`, `Δq̈ = L⁻ᵀ y`, `Δv̇ = J_lin L⁻ᵀ y`, all without `J⁻¹` except for
+    /// the rows of the approximate forms (paper, kinematic), which are written in `u`.
+    ///
+    /// Timed; invalid input or the iteration bound is a fault.
     fn qp(&mut self) -> Result<(), FaultReason> {
         let kd = self.state.kd;
         let (m, nh) = (self.n_rows, self.n_hard);
+        let n_obst = self.obstacles.len();
         let clock = std::time::Instant::now();
-        let moments_fixed_first = self.settings.form != DynamicsForm::Exact6;
-        let mut result: Option<Prioritized> = None;
-        if moments_fixed_first {
-            let km = Vec6::new(0.0, 0.0, 0.0, kd[3], kd[4], kd[5]);
-            for i in 0..m {
-                let a = self.rows_a[i];
-                self.force_a[i] = Vec6::new(a[0], a[1], a[2], 0.0, 0.0, 0.0);
-                self.force_b[i] = self.rows_b[i] - a.dot(&km);
+        // A: the paper's projection over the obstacle rows [nh, nh + n_obst).
+        let obst = nh..nh + n_obst;
+        if self.settings.form == DynamicsForm::Exact6 {
+            for (k, i) in obst.clone().enumerate() {
+                self.force_a[k] = self.rows_a[i];
+                self.force_b[k] = self.rows_b[i];
             }
-            let p = self
-                .qp
-                .solve_prioritized(&kd, &self.force_a[..m], &self.force_b[..m], nh);
-            let any_moment = self.rows_a[..m]
-                .iter()
-                .any(|a| a[3] != 0.0 || a[4] != 0.0 || a[5] != 0.0);
-            let relaxed = p.hard_relaxation > 0.0 || p.safety_relaxation > 0.0;
-            if p.status == QpStatus::Solved && (!relaxed || !any_moment) {
-                result = Some(p);
+        } else {
+            let km = Vec6::new(0.0, 0.0, 0.0, kd[3], kd[4], kd[5]);
+            for (k, i) in obst.clone().enumerate() {
+                let a = self.rows_a[i];
+                self.force_a[k] = Vec6::new(a[0], a[1], a[2], 0.0, 0.0, 0.0);
+                self.force_b[k] = self.rows_b[i] - a.dot(&km);
             }
         }
-        let p = match result {
-            Some(p) => p,
-            None => {
-                let p = self
-                    .qp
-                    .solve_prioritized(&kd, &self.rows_a[..m], &self.rows_b[..m], nh);
-                if moments_fixed_first && p.status == QpStatus::Solved {
-                    self.state.rec.flags.insert(StepFlag::MomentCorrected);
-                }
-                p
-            }
-        };
-        self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
-        let sol = self.qp.solution();
-        let st = &mut self.state;
-        let rec = &mut st.rec;
-        let kkt = sol
-            .residuals
-            .stationarity
-            .max(sol.residuals.primal)
-            .max(sol.residuals.complementarity);
-        rec.qp = QpRecord {
-            status: p.status,
-            rows: m,
-            active: sol.active.as_slice().len(),
-            iterations: sol.iterations,
-            kkt,
-        };
-        if !matches!(p.status, QpStatus::Solved) {
+        let pa =
+            self.qp
+                .solve_prioritized(&kd, &self.force_a[..n_obst], &self.force_b[..n_obst], 0);
+        let sol = *self.qp.solution();
+        if !matches!(pa.status, QpStatus::Solved) {
+            self.record_qp(&pa, &sol, n_obst);
             return Err(FaultReason::Qp);
         }
-        let u = sol.u;
-        let n_obst = rec.obstacles;
-        for &i in sol.active.as_slice() {
-            if i < nh {
-                rec.torque_rows_active += 1;
-            } else if i < nh + n_obst {
-                rec.row_active[i - nh] = true;
-            } else {
-                rec.joint_rows_active += 1;
+        let u_a = sol.u;
+        let mut u = u_a;
+        let mut dtau = JointVec::<N>::zeros();
+        let mut result = (pa, sol, 0usize);
+        // B: the limits, if u_A violates one of their rows.
+        let violated = |i: usize, a: &[Vec6], b: &[f64]| {
+            let viol = a[i].dot(&u_a) - b[i];
+            viol > VIOLATION_RTOL * (b[i].abs() + a[i].norm() * u_a.norm())
+        };
+        let limit_rows = (0..nh).chain(nh + n_obst..m);
+        if self.limits.is_some()
+            && limit_rows
+                .clone()
+                .any(|i| violated(i, &self.rows_a, &self.rows_b))
+        {
+            self.state.rec.flags.insert(StepFlag::TorqueLimitActive);
+            let l = self.data.mass_chol;
+            let mut linv = JointMat::<N>::identity();
+            forward_substitute(&l, &mut linv);
+            let exact = matches!(
+                self.settings.form,
+                DynamicsForm::Exact | DynamicsForm::Exact6
+            );
+            for i in 0..m {
+                let (a, b) = (self.rows_a[i], self.rows_b[i]);
+                let rhs = b - a.dot(&u_a);
+                let coef: JointVec<N> = if i < nh {
+                    // ±(Jᵀ)_j · Δu = ±Δτ_j = ±(L y)_j.
+                    let j = i / 2;
+                    let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                    l.row(j).transpose() * sign
+                } else if i >= nh + n_obst {
+                    // ±Δq̈_j = ±(L⁻ᵀ y)_j = ±(L⁻¹ e_j) · y.
+                    let j = (i - nh - n_obst) / 2;
+                    let sign = if (i - nh - n_obst) % 2 == 0 {
+                        1.0
+                    } else {
+                        -1.0
+                    };
+                    linv.column(j) * sign
+                } else if exact {
+                    // a Δu = −Δρᵀ Δv̇ = −Δρᵀ J_lin L⁻ᵀ y = −(L⁻¹ J_linᵀ Δρ) · y.
+                    let dr = self.obstacle_dr[i - nh];
+                    let mut w = self.data.jacobian.fixed_rows::<3>(0).tr_mul(&dr);
+                    forward_substitute(&l, &mut w);
+                    -w
+                } else {
+                    // a Δu with Δu = J⁻ᵀ Δτ = J⁻ᵀ L y: (Lᵀ J⁻¹ aᵀ) · y.
+                    l.tr_mul(&(self.data.jacobian_inverse * a))
+                };
+                self.limit_a[i] = Vec6::from_fn(|r, _| if r < N { coef[r] } else { 0.0 });
+                self.limit_b[i] = rhs;
+            }
+            let pb = self.qp_limits.solve_prioritized(
+                &Vec6::zeros(),
+                &self.limit_a[..m],
+                &self.limit_b[..m],
+                nh,
+            );
+            let solb = *self.qp_limits.solution();
+            if !matches!(pb.status, QpStatus::Solved) {
+                self.record_qp(&pb, &solb, m);
+                return Err(FaultReason::Qp);
+            }
+            let y = JointVec::<N>::from_fn(|r, _| solb.u[r]);
+            dtau = l * y;
+            let du = self.data.jacobian_inverse.tr_mul(&dtau);
+            u = u_a + du;
+            result = (pb, solb, m);
+            let rec = &mut self.state.rec;
+            for &i in solb.active.as_slice() {
+                if i < nh {
+                    rec.torque_rows_active += 1;
+                } else if i < nh + n_obst {
+                    rec.row_active[i - nh] = true;
+                } else {
+                    rec.joint_rows_active += 1;
+                }
+            }
+            if rec.joint_rows_active > 0 {
+                rec.flags.insert(StepFlag::JointLimitActive);
+            }
+            if rec.torque_rows_active == 0 {
+                rec.flags.remove(StepFlag::TorqueLimitActive);
+            }
+        } else {
+            let rec = &mut self.state.rec;
+            for &i in sol.active.as_slice() {
+                rec.row_active[i] = true;
             }
         }
-        if rec.torque_rows_active > 0 {
-            rec.flags.insert(StepFlag::TorqueLimitActive);
-        }
-        if rec.joint_rows_active > 0 {
-            rec.flags.insert(StepFlag::JointLimitActive);
-        }
+        self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
+        let (p, sol, rows) = result;
+        self.record_qp(&p, &sol, rows);
+        let rec = &mut self.state.rec;
         rec.hard_relaxation = p.hard_relaxation;
         rec.safety_relaxation = p.safety_relaxation;
         if p.hard_relaxation > 0.0 {
@@ -625,7 +707,8 @@ impl<const N: usize> Controller<N> {
         }
         if p.safety_relaxation > 0.0 {
             rec.flags.insert(StepFlag::QpInfeasible);
-            // Name the kinds of row that the relaxed command violates.
+            // Name the kinds of row that the command violates (measured in u, which is as exact
+            // as J⁻¹; the torque of stage B is exact).
             for i in nh..m {
                 let (a, b) = (self.rows_a[i], self.rows_b[i]);
                 let viol = a.dot(&u) - b;
@@ -638,9 +721,29 @@ impl<const N: usize> Controller<N> {
                 }
             }
         }
+        let st = &mut self.state;
+        st.u_a = u_a;
+        st.dtau = std::array::from_fn(|j| if j < N { dtau[j] } else { 0.0 });
         st.u = u;
         st.du = u - kd;
         Ok(())
+    }
+
+    /// The QP part of the record: the status, rows, active rows, iterations and KKT residual of
+    /// the projection that decided the command.
+    fn record_qp(&mut self, p: &Prioritized, sol: &QpSolution<6, QP_CAPACITY>, rows: usize) {
+        let kkt = sol
+            .residuals
+            .stationarity
+            .max(sol.residuals.primal)
+            .max(sol.residuals.complementarity);
+        self.state.rec.qp = QpRecord {
+            status: p.status,
+            rows,
+            active: sol.active.as_slice().len(),
+            iterations: sol.iterations,
+            kkt,
+        };
     }
 
     /// Stage 6, booking the correction: `Δu` split into the stiffness and damping variations
@@ -675,14 +778,15 @@ impl<const N: usize> Controller<N> {
         rec.alpha_bound = b.alpha_bound;
     }
 
-    /// Stage 7, the command (16): `F = u* − F̂_ext + G_ξ`, `τ = Jᵀ F = Jᵀ(u* − F̂_ext) + G`
-    /// (written without `G_ξ = J⁻ᵀG`, so that it is exact with the damped `J⁻¹` too), and
-    /// `τ − G(q)`; the status is `Constrained` when the QP changed `k^d`. A non-finite torque
-    /// is a fault.
+    /// Stage 7, the command (16): `F = u* − F̂_ext + G_ξ`, `τ = Jᵀ F = Jᵀ(u_A − F̂_ext) + Δτ + G`
+    /// (written without `G_ξ = J⁻ᵀG` and with the limits' correction `Δτ` in joint space, so that
+    /// it is exact with the damped `J⁻¹` too), and `τ − G(q)`; the status is `Constrained` when
+    /// the QP changed `k^d`. A non-finite torque is a fault.
     fn command(&mut self) -> Result<Torque<N>, FaultReason> {
         let st = &mut self.state;
         let g = self.data.gravity;
-        let tau_ng = self.data.jacobian.tr_mul(&(st.u - st.fext_hat));
+        let dtau = JointVec::<N>::from_fn(|j, _| st.dtau[j]);
+        let tau_ng = self.data.jacobian.tr_mul(&(st.u_a - st.fext_hat)) + dtau;
         let tau = tau_ng + g;
         let constrained = st.du.iter().any(|x| *x != 0.0);
         let rec = &mut st.rec;

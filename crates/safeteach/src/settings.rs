@@ -161,7 +161,9 @@ pub struct LimitSettings {
     pub position_gamma: f64,
     /// `γ_v` of the velocity barrier (1/s).
     pub velocity_gamma: f64,
-    /// Keep this far inside the model's position limits (rad, ≥ 0).
+    /// Keep this far inside the model's position limits (rad, ≥ 0). The barrier holds the
+    /// sampled joint at its limit to within the discretisation (µrad); 0.01 rad keeps it inside
+    /// the model's limits also with a plant that differs from the model.
     pub position_margin: f64,
 }
 
@@ -173,7 +175,7 @@ impl Default for LimitSettings {
             joint_deceleration: None,
             position_gamma: 10.0,
             velocity_gamma: 10.0,
-            position_margin: 0.0,
+            position_margin: 0.01,
         }
     }
 }

@@ -129,11 +129,8 @@ pub enum StepFlag {
     HardRelaxed,
     /// A joint-limit row (position or velocity) is active in the QP.
     JointLimitActive,
-    /// A torque or torque-rate row is active in the QP.
+    /// A torque or torque-rate row is active in the limits' projection (stage 5 B).
     TorqueLimitActive,
-    /// The force alone could not meet the rows without a relaxation: the moment of `u` was
-    /// corrected too.
-    MomentCorrected,
     /// `q` is outside the position limits or `|q̇|` above the velocity limits (the barrier rows
     /// drive it back).
     OutsideJointLimits,
@@ -153,7 +150,7 @@ pub enum StepFlag {
 
 impl StepFlag {
     /// Every flag, in declaration order (the order of [`StepFlags`]' `Display`).
-    pub const ALL: [StepFlag; 22] = [
+    pub const ALL: [StepFlag; 21] = [
         StepFlag::AtBoundary,
         StepFlag::Unsafe,
         StepFlag::QpInfeasible,
@@ -170,7 +167,6 @@ impl StepFlag {
         StepFlag::HardRelaxed,
         StepFlag::JointLimitActive,
         StepFlag::TorqueLimitActive,
-        StepFlag::MomentCorrected,
         StepFlag::OutsideJointLimits,
         StepFlag::SingularJacobian,
         StepFlag::ReferenceHeld,
@@ -197,7 +193,6 @@ impl StepFlag {
             StepFlag::HardRelaxed => "hard_relaxed",
             StepFlag::JointLimitActive => "joint_limit_active",
             StepFlag::TorqueLimitActive => "torque_limit_active",
-            StepFlag::MomentCorrected => "moment_corrected",
             StepFlag::OutsideJointLimits => "outside_joint_limits",
             StepFlag::SingularJacobian => "singular_jacobian",
             StepFlag::ReferenceHeld => "reference_held",
