@@ -634,12 +634,12 @@ impl<const N: usize> Controller<N> {
                 let coef: JointVec<N> = if i < nh {
                     // ±(Jᵀ)_j · Δu = ±Δτ_j = ±(L y)_j.
                     let j = i / 2;
-                    let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                    let sign = if i.is_multiple_of(2) { 1.0 } else { -1.0 };
                     l.row(j).transpose() * sign
                 } else if i >= nh + n_obst {
                     // ±Δq̈_j = ±(L⁻ᵀ y)_j = ±(L⁻¹ e_j) · y.
                     let j = (i - nh - n_obst) / 2;
-                    let sign = if (i - nh - n_obst) % 2 == 0 {
+                    let sign = if (i - nh - n_obst).is_multiple_of(2) {
                         1.0
                     } else {
                         -1.0
