@@ -43,13 +43,11 @@ fn barrier_stays_nonnegative_under_push() {
     barrier_holds_without_fault(DynamicsForm::Exact);
 }
 
-/// BUG (open): with all six components free (`exact6`) the egg run faults
-/// (`fault:implausible_input` at t = 2.898 s, q̇₃ = 4.36 rad/s) and the fault command, which has
-/// no barrier, lets the operator push the tool 1.21 mm inside the D_s sphere (measured with
-/// `safeteach simulate scenarios/egg.toml --form exact6`). The check passed before only because
-/// it skipped nothing on fault steps, whose record carries no barrier values.
+/// With all six components free (`exact6`): the run used to fault (`fault:implausible_input` at
+/// t = 2.898 s, q̇₃ = 4.36 rad/s) and the fault command let the tool 1.21 mm into the sphere; with
+/// the joint-velocity rows in the QP it neither faults nor leaves the safe set. (It is not
+/// passive: docs/findings.md, "exact6 and the tank".)
 #[test]
-#[ignore = "open: the exact6 egg run faults at t = 2.898 s; a fault still drops the barrier"]
 fn barrier_stays_nonnegative_under_push_exact6() {
     barrier_holds_without_fault(DynamicsForm::Exact6);
 }

@@ -142,38 +142,73 @@ fn a_stiff_abrupt_hand_keeps_every_limit() {
     assert_acceptance("stiff abrupt hand", &sc, &r, true);
 }
 
-fn reference_to_limits() -> (Scenario, RunResult) {
+fn reference(end: &str, name: &str) -> (Scenario, RunResult) {
     variant(
         &[(
             "{ time = 6.0, offset = [0.0, 0.3, 0.0], rotation = [0.0, 0.0, 1.5] }",
-            "{ time = 3.0, offset = [0.6, 0.0, 0.4], rotation = [0.0, 0.0, 2.5] }",
+            end,
         )],
-        "reference-to-limits",
+        name,
     )
 }
 
-/// A reference that drives the arm far beyond its reach and the elbow toward its limit: 0.6 m
-/// forward and 0.4 m up over 3 s, turned by 2.5 rad about z. Safe and within every limit.
+/// References that turn the tool by ±3 rad about z within 3 s (joint 6, then joint 1 and 6,
+/// run into their limits) or turn it about x while moving it (joints 4–6): the joint-limit rows
+/// hold every joint inside its limits for most of the run, the egg's push is filtered as usual,
+/// and every check holds, passivity included.
 #[test]
-fn a_reference_toward_the_joint_limits_keeps_every_limit() {
-    let (sc, r) = reference_to_limits();
-    assert_acceptance("reference toward the limits", &sc, &r, false);
-    // The limit rows were what held it: some joint came within its braking distance.
+fn references_toward_the_joint_limits_keep_every_limit() {
+    for (end, name) in [
+        (
+            "{ time = 3.0, offset = [0.0, 0.0, 0.0], rotation = [0.0, 0.0, 3.0] }",
+            "reference turning +3 rad about z",
+        ),
+        (
+            "{ time = 3.0, offset = [0.0, 0.0, 0.0], rotation = [0.0, 0.0, -3.0] }",
+            "reference turning −3 rad about z",
+        ),
+        (
+            "{ time = 3.0, offset = [0.0, 0.3, -0.2], rotation = [1.5, 0.0, 0.0] }",
+            "reference turning 1.5 rad about x",
+        ),
+    ] {
+        let (sc, r) = reference(end, name);
+        assert_acceptance(name, &sc, &r, true);
+        // The limit rows were what held it: some joint came within its braking distance.
+        let held = r.samples.iter().filter(|s| s.record.joint_rows_active > 0).count();
+        assert!(held > 500, "{name}: a joint-limit row was active on {held} steps only");
+    }
+}
+
+fn beyond_reach() -> (Scenario, RunResult) {
+    reference(
+        "{ time = 3.0, offset = [0.6, 0.0, 0.4], rotation = [0.0, 0.0, 2.5] }",
+        "reference-beyond-reach",
+    )
+}
+
+/// A reference that drives the arm far beyond its reach, into the stretched-arm singularity and
+/// the elbow toward its limit: 0.6 m forward and 0.4 m up over 3 s, turned by 2.5 rad about z.
+/// Safe and within every limit.
+#[test]
+fn a_reference_beyond_reach_keeps_every_limit() {
+    let (sc, r) = beyond_reach();
+    assert_acceptance("reference beyond reach", &sc, &r, false);
     assert!(
         r.samples.iter().any(|s| s.record.joint_rows_active > 0),
         "no joint-limit row was ever active"
     );
 }
 
-/// BUG (open, docs/findings.md "Limit rows against a moving reference"): the same run is not
-/// passive: while a joint is held at its limit and the reference runs on, the correction's
-/// power through the impedance's port, `eᵀΔu` with `e = ξ̇ − ξ̇_d`, is positive (`ξ̇_d` pulls
-/// the held joint on) and drains the 5 J tank (548 `tank_limit` steps from t = 1.569 s).
+/// BUG (open, docs/findings.md "Saturation at the stretched-arm singularity"): the same run is
+/// not passive: at the singularity, with the operator pushing, the torque rows clip the command
+/// and the clipped torque does positive work on the arm (`q̇ᵀΔτ > 0`) while the tank is full and
+/// credits nothing; 290 `tank_limit` steps from t = 2.769 s.
 #[test]
-#[ignore = "open: a reference pulling a joint past its limit drains the tank"]
-fn a_reference_toward_the_joint_limits_stays_passive() {
-    let (sc, r) = reference_to_limits();
-    assert_acceptance("reference toward the limits", &sc, &r, true);
+#[ignore = "open: torque saturation at the stretched-arm singularity drains the tank"]
+fn a_reference_beyond_reach_stays_passive() {
+    let (sc, r) = beyond_reach();
+    assert_acceptance("reference beyond reach", &sc, &r, true);
 }
 
 fn estimate_error() -> (Scenario, RunResult) {

@@ -746,15 +746,23 @@ impl<const N: usize> Controller<N> {
         };
     }
 
-    /// Stage 6, booking the correction: `Δu` split into the stiffness and damping variations
-    /// `ΔK Δξ − ΔD e = Δu` (48)–(51), `e = ξ̇ − ξ̇_d`, that the tank (57)–(67) can pay for, or its
-    /// power booked directly ([`Self::book`]); the tank updated, `α` (53) and the Lyapunov
-    /// function (52) with `K` and with `K'`.
+    /// Stage 6, booking the correction: the paper's correction `Δu_A = u_A − k^d` split into the
+    /// stiffness and damping variations `ΔK Δξ − ΔD e = Δu_A` (48)–(51), `e = ξ̇ − ξ̇_d`, that the
+    /// tank (57)–(67) can pay for, or its power booked directly ([`Self::book`]); the limits'
+    /// torque `Δτ` (stage 5 B) booked by the power it delivers to the arm, `q̇ᵀΔτ` (paid when
+    /// positive, credited like the damper's when negative: a braking row takes energy out of the
+    /// joint it brakes); the tank updated, `α` (53) and the Lyapunov function (52) with `K` and
+    /// with `K'`.
     fn booking(&mut self) {
-        let (du, dxi, xid) = (self.state.du, self.state.dxi, self.state.xid);
-        let e = xid - self.state.xid_ref;
-        let mut flags = self.state.rec.flags;
-        let b = self.book(&du, &dxi, &e, &mut flags);
+        let st = &self.state;
+        let (dxi, xid) = (st.dxi, st.xid);
+        // The paper's correction Δu_A, explained by (51); the limits' torque Δτ booked by the
+        // power it delivers to the arm, q̇ᵀΔτ (`docs/math.md`, "Joint limits in the QP").
+        let du = st.u_a - st.kd;
+        let p_limits: f64 = (0..N).map(|j| self.data.qd[j] * st.dtau[j]).sum();
+        let e = xid - st.xid_ref;
+        let mut flags = st.rec.flags;
+        let b = self.book(&du, &dxi, &e, p_limits, &mut flags);
         self.tank.commit(&b.update);
         self.k_prime_prev = b.k_prime;
         let (dk, dd) = (b.k_prime - self.k, b.d_prime - self.d);
@@ -959,7 +967,17 @@ impl<const N: usize> Controller<N> {
     ///    `P_u = eᵀ Δu` paid directly (`decomposition_failed`, passive);
     /// 3. when the tank cannot pay that either: `tank_limit`, the cheaper of the two bookings
     ///    with the tank held at `δ` (passivity not certified for the step).
-    fn book(&self, du: &Vec6, dxi: &Vec6, e: &Vec6, flags: &mut StepFlags) -> Booking {
+    ///
+    /// `p_limits` (W), the power of the limits' correction, is added to what every candidate
+    /// pays.
+    fn book(
+        &self,
+        du: &Vec6,
+        dxi: &Vec6,
+        e: &Vec6,
+        p_limits: f64,
+        flags: &mut StepFlags,
+    ) -> Booking {
         let s = &self.settings;
         let force_only = is_force_only(du);
         let mxi = self.data.mxi;
@@ -975,7 +993,7 @@ impl<const N: usize> Controller<N> {
                 d_prime,
                 alpha,
                 alpha_bound: alpha / s.alpha_fraction,
-                update: self.tank.predict(p_d, p_k, p_u, s.dt),
+                update: self.tank.predict(p_d, p_k, p_u + p_limits, s.dt),
                 share,
             }
         };
