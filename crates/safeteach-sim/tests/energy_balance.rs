@@ -6,9 +6,12 @@
 //! `W = ½ q̇ᵀ M(q) q̇ + ½ Δξᵀ K' Δξ + T` (`½ q̇ᵀ M q̇ = ½ ξ̇ᵀ M_ξ ξ̇`; the α cross term of (52) is not
 //! part of the storage whose port is `(F_ext, ξ̇)`) and checks, at every sample,
 //!
-//! `W(t) − W(0) ≤ ∫ ξ̇ᵀ F_ext dt + ∫ ξ̇_dᵀ (u* − F̂_ext) dt − ∫ ½ eᵀ D' e dt + ε`,  `e = ξ̇ − ξ̇_d`:
-//! the operator's port, the moving reference's port (the impedance force times the reference
-//! twist), minus the half of the damper's dissipation that the tank is not credited by (58).
+//! `W(t) − W(0) ≤ ∫ ξ̇ᵀ F_ext dt + ∫ ξ̇_dᵀ (u_A − F̂_ext) dt − ∫ ½ eᵀ D' e dt + ε`,  `e = ξ̇ − ξ̇_d`:
+//! the operator's port, the moving reference's port (the paper's impedance force `u_A` times the
+//! reference twist), minus the half of the damper's dissipation that the tank is not credited by
+//! (58). The limits' torque correction `Δτ` changes the kinetic energy by `q̇ᵀΔτ`, which the tank
+//! pays (or is credited), so it cancels in `W`: the second test checks that with an abrupt push
+//! that the torque-rate rows shape.
 //!
 //! `ε` comes from the sampling: the command (and the operator's wrench) are held over each
 //! period, and the integrals are one-point (left) rules on the samples. On a period, the error of
@@ -20,8 +23,8 @@
 
 use safeteach::{StepFlag, StepStatus};
 use safeteach_dynamics::{forward_kinematics, mass_matrix, Data};
-mod common;
-use common::egg_variant_run;
+use safeteach_sim::run::{run, RunOptions};
+use safeteach_sim::scenario::{Scenario, EGG_TOML};
 
 /// What one run's balance gives (J).
 #[derive(Debug)]
@@ -37,12 +40,32 @@ struct Balance {
     wrong_residual: f64,
     /// What the paper's `−αΔξ` in (58) would have credited over the run.
     alpha_credit: f64,
-    /// `∫ ξ̇ᵀ F_ext`, `∫ ξ̇_dᵀ (u* − F̂_ext)`, `W(end) − W(0)`.
+    /// `∫ ξ̇ᵀ F_ext`, `∫ ξ̇_dᵀ (u_A − F̂_ext)`, `W(end) − W(0)`.
     ports: (f64, f64, f64),
+    /// Steps on which the limits' torque correction was not zero.
+    limits_active: usize,
+    /// `max_t` of the residual with a tank that does not book the limits' `q̇ᵀΔτ`.
+    unbooked_residual: f64,
 }
 
 fn balance(dt: f64) -> Balance {
-    let (sc, r) = egg_variant_run("dt = 0.001", &format!("dt = {dt}"), "egg (energy balance)");
+    balance_of(dt, "ramp = 0.2", "ramp = 0.2")
+}
+
+/// The balance of the egg run with the control period `dt` and the text `from` replaced by `to`.
+fn balance_of(dt: f64, from: &str, to: &str) -> Balance {
+    let text = EGG_TOML.replace("dt = 0.001", &format!("dt = {dt}"));
+    assert_eq!(text.matches(from).count(), 1, "{from:?}");
+    let text = text.replace(from, to);
+    let sc = Scenario::from_str(&text, "egg (energy balance)", None).unwrap();
+    let r = run(
+        &sc,
+        &RunOptions {
+            time_steps: false,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert!(r.plant_failure.is_none());
     let s = &r.samples;
     assert_eq!(s.len(), (sc.file.duration / dt).round() as usize);
@@ -54,7 +77,8 @@ fn balance(dt: f64) -> Balance {
     let (mut residual, mut abs_residual, mut wrong_residual) = (0.0f64, 0.0f64, 0.0f64);
     let (mut variation, mut p_d_max) = (0.0, 0.0f64);
     let mut prev: Option<(f64, f64, f64)> = None;
-    let (mut active, mut moving) = (0, 0);
+    let (mut active, mut moving, mut limits_active) = (0, 0, 0);
+    let (mut unbooked, mut unbooked_residual) = (0.0, 0.0f64);
     let mut w_end = 0.0;
     for (k, x) in s.iter().enumerate() {
         let rec = &x.record;
@@ -76,7 +100,10 @@ fn balance(dt: f64) -> Balance {
         let w0 = *w0.get_or_insert(w);
         let e = rec.xid - rec.xid_ref;
         let p_ext = rec.xid.dot(&x.fext);
-        let p_ref = rec.xid_ref.dot(&(rec.u - rec.fext_hat));
+        // The reference's port carries the paper's impedance force; the limits' torque Δτ is
+        // booked in the tank by the power it gives the arm (q̇ᵀΔτ) and appears in the kinetic
+        // energy, so it needs no port of its own.
+        let p_ref = rec.xid_ref.dot(&(rec.u_paper - rec.fext_hat));
         let diss = e.dot(&(rec.d_prime * e));
         // Residual at t_k: the integrals up to t_k (left rule), the tank booked up to t_k + dt.
         let res = w - w0 - ports_ext - ports_ref + uncredited;
@@ -101,6 +128,11 @@ fn balance(dt: f64) -> Balance {
         prev = Some((p_ext, p_ref, diss));
         assert!(!rec.flags.contains(StepFlag::DampingIncreased));
         active += usize::from(rec.active());
+        limits_active += usize::from(rec.dtau_limits.iter().any(|x| *x != 0.0));
+        // Without booking q̇ᵀΔτ the tank would hold what it paid (or was credited) for it.
+        let p_lim: f64 = (0..6).map(|j| x.qd[j] * rec.dtau_limits[j]).sum();
+        unbooked += dt * rec.tank_sigma * p_lim.max(0.0) - dt * rec.tank_phi * (-p_lim).max(0.0);
+        unbooked_residual = unbooked_residual.max(res + unbooked);
         moving += usize::from(rec.xid_ref.norm() > 1e-3);
         w_end = w - w0;
     }
@@ -117,6 +149,8 @@ fn balance(dt: f64) -> Balance {
         wrong_residual,
         alpha_credit,
         ports: (ports_ext, ports_ref, w_end),
+        limits_active,
+        unbooked_residual,
     }
 }
 
@@ -165,4 +199,39 @@ fn storage_obeys_the_port_balance_with_a_moving_reference_and_a_push() {
     );
     assert!(fine.abs_residual <= 0.7 * coarse.abs_residual);
     assert!(fine.eps <= 0.7 * coarse.eps);
+}
+
+/// The same balance with an abrupt grasp (the operator's force rises within 2 ms), where the
+/// torque-rate rows of the limits correct the command (booked by `q̇ᵀΔτ`): the storage still
+/// obeys its ports to the sampling bound, and the run did exercise the limits.
+#[test]
+fn storage_obeys_the_port_balance_when_the_limits_correct_the_command() {
+    let b = balance_of(1e-3, "ramp = 0.2", "ramp = 0.002");
+    println!(
+        "abrupt push: residual max {:+.3e} J, |residual| max {:.3e} J, ε = {:.3e} J, W(end) − W(0) = {:+.4} J",
+        b.residual, b.abs_residual, b.eps, b.ports.2
+    );
+    assert!(
+        b.residual <= b.eps,
+        "W rose {} J above its ports, ε = {}",
+        b.residual,
+        b.eps
+    );
+    assert!(
+        b.limits_active > 20,
+        "the limits corrected {} steps only",
+        b.limits_active
+    );
+    println!(
+        "without booking q̇ᵀΔτ: residual {:+.4} J",
+        b.unbooked_residual
+    );
+    // A tank that left the limits' power out fails the same check (`residual ≤ ε`): measured
+    // 0.34 J against ε = 0.23 J and a residual of 0.026 J with the booking.
+    assert!(
+        b.unbooked_residual > b.eps,
+        "a tank without the limits' booking went unnoticed ({} J, ε = {} J)",
+        b.unbooked_residual,
+        b.eps
+    );
 }

@@ -175,8 +175,15 @@ fn references_toward_the_joint_limits_keep_every_limit() {
         let (sc, r) = reference(end, name);
         assert_acceptance(name, &sc, &r, true);
         // The limit rows were what held it: some joint came within its braking distance.
-        let held = r.samples.iter().filter(|s| s.record.joint_rows_active > 0).count();
-        assert!(held > 500, "{name}: a joint-limit row was active on {held} steps only");
+        let held = r
+            .samples
+            .iter()
+            .filter(|s| s.record.joint_rows_active > 0)
+            .count();
+        assert!(
+            held > 500,
+            "{name}: a joint-limit row was active on {held} steps only"
+        );
     }
 }
 

@@ -811,6 +811,8 @@ impl<const N: usize> Controller<N> {
         rec.kd = st.kd;
         rec.u = st.u;
         rec.du = st.du;
+        rec.u_paper = st.u_a;
+        rec.dtau_limits = Vec6::from(st.dtau);
         if !tau.iter().all(|x| x.is_finite()) {
             return Err(FaultReason::NonFiniteTorque);
         }

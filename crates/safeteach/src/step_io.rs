@@ -133,6 +133,11 @@ pub struct StepRecord {
     pub joint_rows_active: usize,
     /// Active torque or torque-rate rows.
     pub torque_rows_active: usize,
+    /// `u_A`, the paper's projection over the obstacle rows (stage 5 A) `[N; Nm]`; `u` differs
+    /// from it by `J⁻ᵀΔτ` when the limits corrected it.
+    pub u_paper: Vec6,
+    /// `Δτ`, the limits' torque correction (stage 5 B) (Nm; entries beyond the arm's joints 0).
+    pub dtau_limits: Vec6,
 }
 
 impl StepRecord {
@@ -187,6 +192,8 @@ impl StepRecord {
             safety_relaxation: 0.0,
             joint_rows_active: 0,
             torque_rows_active: 0,
+            u_paper: z,
+            dtau_limits: z,
         }
     }
 
