@@ -130,9 +130,10 @@ fn state_sweeps_through_the_singularities_fault_or_flag_and_recover() {
 /// Closed loop: the reference is driven 0.8 m up, out of reach, over 2 s; the impedance
 /// stretches the arm into the elbow singularity: ill-conditioned, then beyond
 /// `max_jacobian_condition`, where the damped inverse keeps the filter on: no step faults, every
-/// command is safe, through the reference's return (4–6 s) and an operator's pull (7–9 s).
+/// command is safe; when the reference comes back (4–6 s) the arm follows it out of the
+/// singularity by itself, and after an operator's pull (7–9 s) it holds the start again.
 #[test]
-fn closed_loop_into_the_stretched_arm_singularity_keeps_the_filter_on() {
+fn closed_loop_into_the_stretched_arm_singularity_keeps_the_filter_and_comes_back() {
     let m = model();
     let (p0, r0) = tool_pose(&m, &q0());
     let mut ctrl = Controller::new(m, Settings::default(), &[]).unwrap();
@@ -185,12 +186,15 @@ fn closed_loop_into_the_stretched_arm_singularity_keeps_the_filter_on() {
     let ill = first_ill.expect("never ill-conditioned");
     println!("ill-conditioned from step {ill}, worst condition {worst_cond:e}");
     assert!(statuses.iter().all(|s| !is_fault(*s)), "a step faulted");
-    // Open finding (docs/findings.md, "Out of the stretched-arm singularity"): with the filter
-    // kept on, the stretched arm does not come all the way back to the start within the run.
+    // It went beyond max_jacobian_condition (the damped inverse) and came back by itself: at the
+    // start again at the end (the impedance's steady state; 1 cm is far above its residual).
+    assert!(
+        worst_cond > Settings::default().max_jacobian_condition,
+        "worst condition {worst_cond:e}"
+    );
     let last = last.unwrap();
     let err = (last.rho - p0).norm();
-    println!("tool {err} m from the start at the end");
-    assert!(err.is_finite());
+    assert!(err < 0.01, "tool {err} m from the start at the end");
 }
 
 // ---------------------------------------------------------------------------------------------
