@@ -780,7 +780,9 @@ impl<const N: usize> Controller<N> {
         rec.tank_sigma = b.update.sigma;
         rec.p_d = b.update.p_d;
         rec.p_k = b.update.p_k;
-        rec.p_u = b.update.p_u;
+        // The tank booked P_u + q̇ᵀΔτ together; the record keeps them apart.
+        rec.p_u = b.update.p_u - p_limits;
+        rec.p_limits = p_limits;
         rec.tank_balance = b.update.energy;
         rec.alpha = b.alpha;
         rec.alpha_bound = b.alpha_bound;

@@ -103,9 +103,12 @@ pub struct StepRecord {
     pub p_d: f64,
     /// `P_K` (59) (W).
     pub p_k: f64,
-    /// `P_u = (ξ̇ − ξ̇_d)ᵀ Δu`, the power of a correction booked directly (W); 0 when a variation
-    /// (51) explains it.
+    /// `P_u = (ξ̇ − ξ̇_d)ᵀ Δu_A`, the power of the paper's correction booked directly (W); 0 when
+    /// a variation (51) explains it.
     pub p_u: f64,
+    /// `q̇ᵀΔτ`, the power the limits' torque correction gives the arm, booked directly with
+    /// `P_u` (W; 0 when the limits did not correct the command).
+    pub p_limits: f64,
     /// The tank's balance before any clamp, `T_prev + dt (φ P_D − σ (P_K + P_u))` (J): below `δ`
     /// exactly on the steps flagged `tank_limit` (the tank then holds `δ`).
     pub tank_balance: f64,
@@ -180,6 +183,7 @@ impl StepRecord {
             p_d: 0.0,
             p_k: 0.0,
             p_u: 0.0,
+            p_limits: 0.0,
             tank_balance: 0.0,
             alpha: 0.0,
             alpha_bound: 0.0,

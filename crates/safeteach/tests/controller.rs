@@ -59,9 +59,11 @@ fn tank_balance_stays_above_delta_and_switches_as_specified() {
         ),
     ] {
         let egg = egg([0.0, 0.12, 0.0]);
-        // The paper's QP (obstacle rows only): pushes of up to 80 N drive the wrist to its
-        // velocity limit, where the limit rows' correction does positive work at the impedance
-        // port that the 5 J tank cannot pay for (docs/findings.md, "Limit rows and the tank").
+        // The paper's QP (obstacle rows only): the pushes here are force steps of up to 80 N,
+        // which no command within the torque-rate limit answers in time; with the limit rows
+        // seed 1 enters the egg at t = 0.38 s and driving the arm back out (and its joints back
+        // inside their limits) is positive work that empties the tank (docs/findings.md, "Force
+        // steps faster than the torque rate"). What this test checks is the tank's switching.
         let settings = Settings {
             tank: tank.clone(),
             limits: LimitSettings {
@@ -84,7 +86,7 @@ fn tank_balance_stays_above_delta_and_switches_as_specified() {
                 let r = &cmd.record;
                 assert!(
                     !r.flags.contains(StepFlag::TankLimit),
-                    "tank_limit at t = {}, flags {}",
+                    "seed {seed}: tank_limit at t = {}, flags {}",
                     r.time,
                     r.flags
                 );
@@ -101,15 +103,17 @@ fn tank_balance_stays_above_delta_and_switches_as_specified() {
                     0.0
                 };
                 assert_eq!(r.tank_phi, phi, "φ at t = {}", r.time);
+                // What the tank pays: the stiffening, the paper's correction booked directly and
+                // the limits' torque.
+                let paid = r.p_k + r.p_u + r.p_limits;
                 assert_eq!(
                     r.tank_sigma,
-                    if r.p_k + r.p_u > 0.0 { 1.0 } else { phi },
+                    if paid > 0.0 { 1.0 } else { phi },
                     "σ at t = {}",
                     r.time
                 );
                 // (10) integrated over the period; refunds beyond T̄ are dropped.
-                let balance =
-                    prev_energy + 1e-3 * (r.tank_phi * r.p_d - r.tank_sigma * (r.p_k + r.p_u));
+                let balance = prev_energy + 1e-3 * (r.tank_phi * r.p_d - r.tank_sigma * paid);
                 assert!((r.tank_balance - balance).abs() < 1e-12 * (1.0 + balance.abs()));
                 let expect = balance.min(tank.upper_bound.max(prev_energy));
                 assert!((r.tank_energy - expect).abs() < 1e-12 * (1.0 + expect.abs()));
@@ -122,7 +126,7 @@ fn tank_balance_stays_above_delta_and_switches_as_specified() {
                         r.time
                     );
                 }
-                if r.p_k + r.p_u > 0.0 {
+                if paid > 0.0 {
                     draws += 1;
                 }
                 if r.active() {
@@ -171,11 +175,14 @@ fn compliance_variation_solves_51_and_stays_positive_definite() {
                     } else {
                         let dk = r.k_prime - k;
                         let dd = r.d_prime - dmp;
-                        let res = (dk * r.dxi - dd * (r.xid - r.xid_ref) - r.du).norm();
+                        // (51) explains the paper's correction Δu_A = u_A − k^d (the limits' torque
+                        // is booked apart, by q̇ᵀΔτ).
+                        let du = r.u_paper - r.kd;
+                        let res = (dk * r.dxi - dd * (r.xid - r.xid_ref) - du).norm();
                         assert!(
-                            res <= 1e-9 * r.du.norm(),
-                            "(51) residual {res} for |Δu| = {} at t = {}",
-                            r.du.norm(),
+                            res <= 1e-9 * du.norm(),
+                            "(51) residual {res} for |Δu_A| = {} at t = {}",
+                            du.norm(),
                             r.time
                         );
                         assert!((dk - dk.transpose()).amax() <= 1e-12 * dk.amax().max(1.0));
