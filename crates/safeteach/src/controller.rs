@@ -15,9 +15,10 @@
 //! 5. `qp`: the projection QP (45)–(47) of the paper over the obstacle rows, then, only when
 //!    that violates a limit, the smallest torque correction in the kinetic-energy metric that
 //!    meets every row with the two priority levels (`qp/priority.rs`);
-//! 6. `booking`: the compliance variation (48)–(51) booked with the tank (57)–(67) by the ports
-//!    of the impedance (the correction's power booked directly when no variation can be paid),
-//!    `α` and the Lyapunov function (52)–(54);
+//! 6. `booking`: the compliance variation (48)–(51) of the paper's correction booked with the
+//!    tank (57)–(67) by the ports of the impedance (the correction's power booked directly when
+//!    no variation can be paid), the limits' torque by the power `q̇ᵀΔτ` it gives the arm, `α`
+//!    and the Lyapunov function (52)–(54);
 //! 7. `command`: the joint torque (16).
 //!
 //! A stage that fails returns a [`FaultReason`] and the step sends the safe command instead
