@@ -6,9 +6,10 @@ use std::fmt;
 use std::str::FromStr;
 
 /// Why a step fell back to the safe command (which has no barrier rows). Only a state that
-/// cannot be evaluated gets there: a non-finite joint state, or (for a model that is not a
-/// physical arm) a mass matrix without a factor; every other defect of the input or of the
-/// geometry is handled inside the filter and flagged ([`StepFlag`]).
+/// cannot be evaluated gets there: a joint state that is not finite or beyond any arm's, or (for
+/// a model that is not a physical arm) a mass matrix without a factor, or an evaluation whose QP
+/// or torque is not finite; every other defect of the input or of the geometry is handled
+/// inside the filter and flagged ([`StepFlag`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum FaultReason {
     /// A joint state whose dynamics cannot be evaluated: a non-finite number in `q` or `q̇`, or
@@ -16,11 +17,12 @@ pub enum FaultReason {
     /// `|q̇_j|` above [`crate::MAX_SPEED_FACTOR`] times the velocity limit), whose Coriolis terms
     /// and barrier rows overflow.
     InvalidState,
-    /// The mass matrix has no Cholesky factor at this `q`.
+    /// The mass matrix has no Cholesky factor at this `q` (also given when the damped inverse
+    /// beyond `max_jacobian_condition` cannot be formed).
     MassMatrix,
     /// The computed torque was not finite.
     NonFiniteTorque,
-    /// The QP returned invalid input or hit its iteration bound.
+    /// The QP returned invalid input (non-finite data or result) or hit its iteration bound.
     Qp,
 }
 

@@ -15,9 +15,12 @@
 //! With `ḣ = h'(s) ṡ − v̇` the condition `ḣ ≥ −γ h` is a bound on the joint acceleration:
 //! upper limit (`s = q_max − q`, `v = q̇`): `q̈ ≤ γ h − h'(s) q̇`;
 //! lower limit (`s = q − q_min`, `v = −q̇`): `q̈ ≥ −γ h − h'(s) q̇`.
-//! On the boundary `h = 0` the bound asks for the deceleration `a v/(v + a t_r)`, which grows from
-//! 0 at a slope of at most `a/t_r` in the joint's acceleration: the braking torque never has to
-//! grow faster than the rate limit allows (`t_r` is built from it, see [`JointLimitModel`]).
+//! On the boundary `h = 0` the bound asks for the deceleration `a v/(v + a t_r)` (0 at rest, below
+//! `a`, at most `v/t_r`), which decreases along the boundary; while the row is active with `h ≥ 0`
+//! the deceleration it asks for rises at most at `(4/27 + γ t_r) a/t_r`, so for `γ t_r ≤ 23/27`
+//! no faster than a ramp from 0 to `a` in `t_r`, whose torque grows at the rate limit (`t_r` is
+//! built from it, see [`JointLimitModel`]): the braking torque never has to grow faster than the
+//! rate limit allows (derivation in `docs/math.md`).
 //!
 //! **Velocity.** `h = v_max ∓ q̇`, relative degree one: `q̈ ≤ γ_v (v_max − q̇)` and
 //! `q̈ ≥ −γ_v (v_max + q̇)`.
@@ -99,7 +102,7 @@ impl<const N: usize> JointLimitModel<N> {
     /// Deceleration, unless given: the largest `a_j` for which braking joint `j` alone
     /// (`q̈ = −a_j e_j`, torque `M e_j a_j`) needs at most `braking_torque_share` of every
     /// joint's effort limit at every sampled configuration,
-    /// `a_j = share · min_i τ_max,i / max_q |M_ij(q)|`. Ramp time: that torque built at the
+    /// `a_j = share · min_i (τ_max,i / max_q |M_ij(q)|)`. Ramp time: that torque built at the
     /// rate limit, `t_r,j = a_j · max_i max_q |M_ij(q)| / τ̇_max`.
     pub fn new(model: &Model<N>, settings: &LimitSettings, rate: f64) -> Self {
         let lim = model.limits();
