@@ -223,6 +223,24 @@ impl<const N: usize> Controller<N> {
             .limits
             .enabled
             .then(|| JointLimitModel::new(&model, &settings.limits, settings.torque_rate_limit));
+        if let Some(lim) = &limits {
+            // The braking barrier asks for no faster torque ramp than the rate limit gives only
+            // while γ_p t_r ≤ 23/27 (docs/math.md, "Reachability under the rate limit").
+            let t_r = lim.ramp_time.max();
+            let bound = 23.0 / 27.0;
+            if settings.limits.position_gamma * t_r > bound {
+                return Err(ControllerError::InvalidSetting {
+                    field: "limits.position_gamma".to_string(),
+                    value: format!("{:?}", settings.limits.position_gamma),
+                    reason: format!(
+                        "with this model's ramp time t_r = {:.1} ms the position barrier needs \
+                         γ_p ≤ 23/(27 t_r) = {:.2} 1/s to stay within the torque-rate limit",
+                        t_r * 1e3,
+                        bound / t_r
+                    ),
+                });
+            }
+        }
         Ok(Self {
             data: Data::new(&model),
             model,

@@ -317,3 +317,31 @@ fn a_fault_record_keeps_the_tool_position_and_the_barrier_values() {
         );
     }
 }
+
+/// A position-barrier gain so high that the barrier would ask for a faster torque ramp than the
+/// rate limit gives (`γ_p t_r > 23/27`, docs/math.md) is refused with the field, its value and
+/// the model's bound; the default is accepted, and so is the bound's neighbourhood below it.
+#[test]
+fn a_position_gain_beyond_the_rate_limit_is_refused() {
+    let c = Controller::new(model(), Settings::default(), &[]).unwrap();
+    let t_r = c.joint_limits().unwrap().ramp_time.max();
+    let bound = 23.0 / (27.0 * t_r);
+    let with = |g: f64| {
+        let mut s = Settings::default();
+        s.limits.position_gamma = g;
+        Controller::new(model(), s, &[])
+    };
+    assert!(with(0.99 * bound).is_ok());
+    match with(1.01 * bound) {
+        Err(ControllerError::InvalidSetting {
+            field,
+            value,
+            reason,
+        }) => {
+            assert_eq!(field, "limits.position_gamma");
+            assert_eq!(value, format!("{:?}", 1.01 * bound));
+            assert!(reason.contains(&format!("{bound:.2}")), "{reason}");
+        }
+        other => panic!("accepted γ_p = {}: {:?}", 1.01 * bound, other.map(|_| ())),
+    }
+}

@@ -249,9 +249,9 @@ fn closed_loop_with_sensor_dropouts_stays_out_of_the_obstacle() {
     );
 }
 
-/// BUG (open, see docs/robustness.md): a huge but finite input is taken as valid and can charge
-/// the tank far above `T̄` (or to +∞) in one step, which voids the passivity budget for the rest
-/// of the run. What we want: the tank stays within `[δ, T̄ + one period's storage]`.
+/// A huge but finite input (a speed spike, a huge estimate, which the step clamps) never charges
+/// the tank above `T̄` plus one period's storage, which would void the passivity budget for the
+/// rest of the run (it used to: docs/robustness.md).
 #[test]
 fn huge_finite_inputs_keep_the_tank_bounded() {
     let tank_max = |s: &Settings| s.tank.upper_bound.max(s.tank.initial_energy) + 0.1;

@@ -7,14 +7,14 @@ use super::helpers::*;
 /// status is normal again once past it.
 fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<JointVec<6>>) {
     let s = Settings::default();
-    let (fault_above, flag_above) = (
+    let (damped_above, flag_above) = (
         s.max_jacobian_condition,
         s.max_jacobian_condition.min(1e4) * 0.1,
     );
     let mut ctrl = Controller::new(model(), s, &[egg([0.0, 0.1, 0.0])]).unwrap();
     let steps = 1000;
     let qd = (qb - qa) / (steps as f64 * DT);
-    let (mut faults, mut ill, mut worst) = (0, 0, 0.0f64);
+    let (mut damped, mut ill, mut worst) = (0, 0, 0.0f64);
     let mut inputs: Vec<JointVec<6>> = (0..=steps)
         .map(|k| qa + (qb - qa) * (k as f64 / steps as f64))
         .collect();
@@ -35,7 +35,7 @@ fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<Joi
         let r = &cmd.record;
         let cond = ctrl.data().jacobian_condition;
         worst = worst.max(cond);
-        if cond > fault_above {
+        if cond > damped_above {
             // Beyond max_jacobian_condition: the damped inverse, the rows kept, no fault.
             assert!(
                 !is_fault(r.status),
@@ -47,7 +47,7 @@ fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<Joi
                 "{what}: cond {cond:e}"
             );
             assert!(r.h[0].is_finite() && r.kd.iter().all(|x| x.is_finite()));
-            faults += 1;
+            damped += 1;
         } else {
             assert!(
                 !is_fault(r.status),
@@ -66,9 +66,9 @@ fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<Joi
             assert!(r.h[0].is_finite() && r.kd.iter().all(|x| x.is_finite()));
         }
     }
-    println!("{name}: max cond {worst:.2e}, {faults} faults, {ill} ill-conditioned steps");
+    println!("{name}: max cond {worst:.2e}, {damped} damped steps, {ill} ill-conditioned steps");
     assert!(
-        faults > 0 && ill > 0,
+        damped > 0 && ill > 0,
         "{name}: the sweep missed the singularity"
     );
     // Past the singularity: normal again, and back at the start pose too.
@@ -88,7 +88,7 @@ fn sweep_through(name: &str, qa: JointVec<6>, qb: JointVec<6>, exact: Option<Joi
 /// offset) and q4 ≈ −0.468 (the elbow stretched to where the wrist centre lines up with the
 /// shoulder, cond 3.4·10⁴). q5 = 0 is *not* singular for panda6 (cond 15).
 #[test]
-fn state_sweeps_through_the_singularities_fault_or_flag_and_recover() {
+fn state_sweeps_through_the_singularities_damp_or_flag_and_recover() {
     let q = q0();
     let with = |i: usize, v: f64| {
         let mut x = q;
