@@ -1,0 +1,593 @@
+//! The QP's priority levels with every robot limit in it (`docs/math.md`, "Joint limits in the
+//! QP"), checked from outside the controller: the commands it sends, the model's own dynamics
+//! (`safeteach_dynamics`) and the barrier formulas of `barrier/joint.rs` and (31), written out
+//! here again rather than calling the controller's row code.
+//!
+//! 1. Hard rows (effort, torque rate) hold even where the safety rows cannot, and the step then
+//!    says so (`qp_infeasible` with the kind of row relaxed);
+//! 2. safety rows (joint position and velocity barriers, obstacle barriers) hold whenever they
+//!    are feasible together with the hard rows: closed loops that would cross a joint limit or
+//!    enter an obstacle without them, and a property test over random states and limits;
+//! 3. tracking: with no row active the command is the nominal impedance itself.
+
+mod common;
+use common::*;
+use nalgebra::{UnitQuaternion, Vector3};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngSeed};
+use safeteach::barrier::sphere::barrier_value;
+use safeteach::*;
+use safeteach_dynamics::*;
+
+const DT: f64 = 1e-3;
+
+/// Rounding of a difference or sum of two torques of magnitude `x` (Nm): a few ulps. The
+/// controller applies its limits shrunk by 1e-9 relative, far more than this, so a command
+/// that holds its limits measures within them to this tolerance.
+fn rounding(x: f64) -> f64 {
+    4.0 * f64::EPSILON * x.abs().max(1.0)
+}
+
+/// Gravity `G(q)` computed by the dynamics crate, independently of the controller.
+fn gravity_at(m: &Model<6>, d: &mut Data<6>, q: &JointVec<6>) -> JointVec<6> {
+    forward_kinematics(m, d, q);
+    gravity(m, d);
+    d.gravity
+}
+
+/// How the hard rows came out on one command (measured from the commands).
+#[derive(Debug, Default, Clone, Copy)]
+struct HardCheck {
+    /// Joints whose rate and effort intervals are disjoint (the rate wins by design).
+    disjoint: usize,
+    /// Largest `|Δ(τ − G)|/dt` (Nm/s).
+    max_rate: f64,
+    /// Largest `|τ_j|/τ_max,j`.
+    max_effort_ratio: f64,
+}
+
+/// Asserts the hard rows on `cmd` at the joint position `q`, with `prev` the previous command
+/// without gravity: `|τ_j| ≤ τ_max,j` and `|τ_ng,j − τ_ng,j,prev| ≤ τ̇_max dt`, both from the
+/// command's torques, with `τ − τ_ng` equal to `G(q)` of the dynamics crate. Where the rate
+/// interval around `prev` and the effort interval `[−τ_max − G, τ_max − G]` of `τ_ng` do not meet
+/// (no torque satisfies both), the documented choice is checked instead: the rate holds and
+/// `τ_ng` is the end of the rate interval nearest the effort interval.
+fn assert_hard_rows(
+    ctrl: &Controller<6>,
+    d: &mut Data<6>,
+    q: &JointVec<6>,
+    prev: Option<&JointVec<6>>,
+    cmd: &Command<6>,
+    what: &str,
+) -> HardCheck {
+    let m = ctrl.model();
+    let eff = m.limits().effort;
+    let r = ctrl.settings().torque_rate_limit * ctrl.settings().dt;
+    let g = gravity_at(m, d, q);
+    let (tau, ng) = (cmd.tau, cmd.tau_without_gravity);
+    let mut out = HardCheck::default();
+    for j in 0..6 {
+        // τ = τ_ng + G: the rounding of that sum (the controller's G is the same algorithm).
+        assert!(
+            (tau[j] - ng[j] - g[j]).abs() <= rounding(tau[j].abs() + ng[j].abs()),
+            "{what}: τ − τ_ng = {} at joint {j}, G = {}",
+            tau[j] - ng[j],
+            g[j]
+        );
+        let disjoint = prev.is_some_and(|p| p[j] - r > eff[j] - g[j] || p[j] + r < -eff[j] - g[j]);
+        if let Some(p) = prev {
+            let dtau = (ng[j] - p[j]).abs();
+            assert!(
+                dtau <= r + rounding(ng[j].abs() + p[j].abs()),
+                "{what}: joint {j} |Δ(τ − G)|/dt = {} Nm/s > {} Nm/s",
+                dtau / DT,
+                r / DT
+            );
+            out.max_rate = out.max_rate.max(dtau / DT);
+            if disjoint {
+                out.disjoint += 1;
+                let end = if p[j] - r > eff[j] - g[j] {
+                    p[j] - r
+                } else {
+                    p[j] + r
+                };
+                // The end itself, applied shrunk by the controller's 1e-9 relative.
+                assert!(
+                    (ng[j] - end).abs() <= 1e-9 * r + rounding(end),
+                    "{what}: joint {j}: rate and effort disjoint, τ_ng = {} not at {end}",
+                    ng[j]
+                );
+            }
+        }
+        if !disjoint {
+            assert!(
+                tau[j].abs() <= eff[j] + rounding(eff[j]),
+                "{what}: joint {j} |τ| = {} > {}",
+                tau[j].abs(),
+                eff[j]
+            );
+        }
+        out.max_effort_ratio = out.max_effort_ratio.max(tau[j].abs() / eff[j]);
+    }
+    out
+}
+
+/// The joint position and velocity barriers of `barrier/joint.rs`, written out from its
+/// documentation: the limits of the model moved inwards by `position_margin`, the braking
+/// deceleration `a_j` and ramp time `t_r,j` as the controller derived them.
+struct JointBarriers {
+    lower: JointVec<6>,
+    upper: JointVec<6>,
+    vmax: JointVec<6>,
+    a: JointVec<6>,
+    tr: JointVec<6>,
+    gp: f64,
+    gv: f64,
+}
+
+impl JointBarriers {
+    fn of(ctrl: &Controller<6>) -> Self {
+        let l = ctrl.model().limits();
+        let s = &ctrl.settings().limits;
+        let jl = ctrl.joint_limits().expect("limit rows enabled");
+        Self {
+            lower: l.lower.add_scalar(s.position_margin),
+            upper: l.upper.add_scalar(-s.position_margin),
+            vmax: l.velocity,
+            a: jl.deceleration,
+            tr: jl.ramp_time,
+            gp: s.position_gamma,
+            gv: s.velocity_gamma,
+        }
+    }
+
+    /// `h = v*(s) − v` with `v*(s) = √(a² t_r² + 2 a s) − a t_r` for `s ≥ 0` and its tangent
+    /// `s/t_r − v` beyond the limit, and `dh/ds`.
+    fn braking(s: f64, v: f64, a: f64, tr: f64) -> (f64, f64) {
+        if s >= 0.0 {
+            let root = (a * a * tr * tr + 2.0 * a * s).sqrt();
+            (root - a * tr - v, a / root)
+        } else {
+            (s / tr - v, 1.0 / tr)
+        }
+    }
+
+    /// `ḣ + γ h` of the four barriers of joint `j` (upper and lower position, upper and lower
+    /// velocity) at `(q, q̇, q̈)`, with `ḣ = h'(s) ṡ − v̇`; and the smaller position `h`.
+    fn slacks(&self, j: usize, q: f64, qd: f64, qdd: f64) -> ([f64; 4], f64) {
+        let (a, tr) = (self.a[j], self.tr[j]);
+        // Upper: s = q_max − q (ṡ = −q̇), v = q̇ (v̇ = q̈).
+        let (hu, du) = Self::braking(self.upper[j] - q, qd, a, tr);
+        // Lower: s = q − q_min (ṡ = q̇), v = −q̇ (v̇ = −q̈).
+        let (hl, dl) = Self::braking(q - self.lower[j], -qd, a, tr);
+        let pos_up = -du * qd - qdd + self.gp * hu;
+        let pos_lo = dl * qd + qdd + self.gp * hl;
+        // h = v_max ∓ q̇, ḣ = ∓q̈.
+        let vel_up = -qdd + self.gv * (self.vmax[j] - qd);
+        let vel_lo = qdd + self.gv * (self.vmax[j] + qd);
+        ([pos_up, pos_lo, vel_up, vel_lo], hu.min(hl))
+    }
+
+    /// The largest `q̈_j` that the upper rows of joint `j` allow (from [`Self::slacks`]).
+    fn upper_bound(&self, j: usize, q: f64, qd: f64) -> f64 {
+        let s = self.slacks(j, q, qd, 0.0).0;
+        s[0].min(s[2])
+    }
+}
+
+/// `M(q)⁻¹`, `C(q, q̇) q̇` and `G(q)` of the dynamics crate (nalgebra's inverse of `M`).
+fn joint_dynamics(
+    m: &Model<6>,
+    d: &mut Data<6>,
+    q: &JointVec<6>,
+    qd: &JointVec<6>,
+) -> (JointMat<6>, JointVec<6>, JointVec<6>) {
+    compute_all_terms(m, d, q, qd);
+    let minv = d.mass.try_inverse().expect("M is positive definite");
+    (minv, d.coriolis_qd, d.gravity)
+}
+
+/// Asserts every joint barrier (`ḣ + γ h ≥ 0`) for the arm at `(q, q̇)` under the command `cmd`
+/// and the external torque `tau_ext`: `q̈` from the model's forward dynamics (ABA). Returns the
+/// largest ratio of a violation to its tolerance (≤ 1 when all hold; negative when all hold
+/// with slack).
+///
+/// Tolerance: the QP holds a row to `FEAS_TOL` (~1e-12) relative to its data and the
+/// controller builds `q̈` by a Cholesky solve while ABA is another route, both exact up to
+/// rounding amplified by the condition of `M` (≲ 1e3 for the Panda's wrist): 1e-9 of the scale
+/// `Σ_i |M⁻¹_ji| (|τ_i| + |τ_ext,i| + |(C q̇)_i| + |G_i|) + γ|h| + |h' q̇|` of the terms summed.
+fn assert_joint_barriers(
+    jb: &JointBarriers,
+    m: &Model<6>,
+    d: &mut Data<6>,
+    q: &JointVec<6>,
+    qd: &JointVec<6>,
+    tau: &JointVec<6>,
+    tau_ext: &JointVec<6>,
+    what: &str,
+) -> f64 {
+    let (minv, cqd, g) = joint_dynamics(m, d, q, qd);
+    let qdd = forward_dynamics(m, d, q, qd, &(tau + tau_ext)).expect("ABA");
+    let terms = tau.abs() + tau_ext.abs() + cqd.abs() + g.abs();
+    let mut worst = f64::NEG_INFINITY;
+    for j in 0..6 {
+        let (s, _) = jb.slacks(j, q[j], qd[j], qdd[j]);
+        let lin = (0..6).map(|i| minv[(j, i)].abs() * terms[i]).sum::<f64>();
+        let scale = lin + (jb.gp + jb.gv) * (jb.vmax[j] + qd[j].abs()) + qd[j].abs() / jb.tr[j];
+        let tol = 1e-9 * scale.max(1.0);
+        for (k, slack) in s.iter().enumerate() {
+            let name = [
+                "upper position",
+                "lower position",
+                "upper velocity",
+                "lower velocity",
+            ][k];
+            worst = worst.max(-slack / tol);
+            assert!(
+                *slack >= -tol,
+                "{what}: joint {j} {name} barrier violated: ḣ + γh = {slack} (tol {tol:.1e}) \
+                 at q = {}, q̇ = {}, q̈ = {}",
+                q[j],
+                qd[j],
+                qdd[j]
+            );
+        }
+    }
+    worst
+}
+
+/// `ḣ` of the sphere barrier (31) along the arm's true trajectory under the constant joint
+/// torque `tau` (command plus external), by central differences over `±δ` and `±δ/2` with RK4
+/// (10 sub-steps) combined by Richardson extrapolation, as `tests/barrier_derivative.rs`.
+///
+/// `δ = min(1e-4 s, 0.01 |s| / ‖v‖)`: the tool moves at most 1 % of its distance `|s|` to the
+/// sphere's surface, where `√(2 a_br |s|)` bends, so the truncation after extrapolation is of
+/// order `(‖v‖δ/|s|)⁴ |ḣ| ≤ 1e-8 |ḣ|`; the rounding `ε |h| / δ` stays below 1e-8 m/s² for
+/// `|s| ≥ 1 mm` (the caller's floor).
+fn hdot_along_dynamics(
+    m: &Model<6>,
+    d: &mut Data<6>,
+    sphere: &Sphere,
+    a_br: f64,
+    q: &JointVec<6>,
+    qd: &JointVec<6>,
+    tau: &JointVec<6>,
+    s: f64,
+    speed: f64,
+) -> f64 {
+    let delta = 1e-4f64.min(0.01 * s.abs() / speed.max(1e-9));
+    let mut h_at = |dt: f64, d: &mut Data<6>| {
+        let (mut qa, mut va) = (*q, *qd);
+        rk4(m, d, &mut qa, &mut va, tau, dt, 10);
+        forward_kinematics_velocity(m, d, &qa, &va);
+        let rho = d.o_t_ee.translation.vector;
+        let v = d.tool_velocity.fixed_rows::<3>(0).into_owned();
+        barrier_value(sphere, a_br, &rho, &v)
+    };
+    let f1 = (h_at(delta, d) - h_at(-delta, d)) / (2.0 * delta);
+    let f2 = (h_at(delta / 2.0, d) - h_at(-delta / 2.0, d)) / delta;
+    (4.0 * f2 - f1) / 3.0
+}
+
+/// Tool position and linear velocity at `(q, q̇)` (dynamics crate).
+fn tool_state(
+    m: &Model<6>,
+    d: &mut Data<6>,
+    q: &JointVec<6>,
+    qd: &JointVec<6>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    forward_kinematics_velocity(m, d, q, qd);
+    (
+        d.o_t_ee.translation.vector,
+        d.tool_velocity.fixed_rows::<3>(0).into_owned(),
+    )
+}
+
+fn sphere_of(o: &Obstacle) -> Sphere {
+    match o {
+        Obstacle::Sphere(s) => *s,
+    }
+}
+
+/// Asserts the barrier condition `ḣ + γ h^Z ≥ 0` of every obstacle along the true dynamics
+/// (exact forms only: the paper and kinematic forms approximate `v̇` by design). Skips an
+/// obstacle whose surface is within 1 mm of the tool (where `h` has the square root's
+/// singularity, unresolvable by differences). Returns how many obstacles were checked.
+///
+/// Tolerance: the difference's error (`1e-7 max(1, |ḣ|)`, see [`hdot_along_dynamics`], with a
+/// factor 10 for the RK4 error of 10 sub-steps over `δ`) plus the QP's tolerance on the row,
+/// 1e-9 of `|b| + ‖a‖ ‖u‖` (the row is (41) multiplied by `‖Δρ‖`, so divided by it here).
+#[allow(clippy::too_many_arguments)]
+fn assert_obstacle_barriers(
+    ctrl: &Controller<6>,
+    d: &mut Data<6>,
+    q: &JointVec<6>,
+    qd: &JointVec<6>,
+    cmd: &Command<6>,
+    tau_ext: &JointVec<6>,
+    what: &str,
+) -> usize {
+    let s = ctrl.settings();
+    let m = ctrl.model();
+    let (rho, v) = tool_state(m, d, q, qd);
+    let rec = &cmd.record;
+    let mut checked = 0;
+    for (i, o) in ctrl.obstacles().iter().enumerate() {
+        let sp = sphere_of(o);
+        let dr = rho - Vector3::from(sp.center);
+        let margin = dr.norm() - sp.safety_distance;
+        if margin.abs() < 1e-3 {
+            continue;
+        }
+        let h = barrier_value(&sp, s.a_br, &rho, &v);
+        let tau = cmd.tau + tau_ext;
+        let hdot = hdot_along_dynamics(m, d, &sp, s.a_br, q, qd, &tau, margin, v.norm());
+        let slack = hdot + s.gamma * h.powi(s.z as i32);
+        let qp_tol = 1e-9 * (rec.b_cbf[i].abs() + rec.a_cbf[i].norm() * rec.u.norm()) / dr.norm();
+        let tol = 1e-6 * hdot.abs().max(1.0) + qp_tol;
+        assert!(
+            slack >= -tol,
+            "{what}: obstacle {i} barrier violated: ḣ + γh^Z = {slack} (tol {tol:.1e}), h = {h}, \
+             ḣ = {hdot}, margin {margin} m"
+        );
+        checked += 1;
+    }
+    checked
+}
+
+/// A Cartesian reference at the tool pose of `q`.
+fn reference_at(q: &JointVec<6>) -> Reference {
+    let (p, r) = tool_pose(&model(), q);
+    Reference {
+        position: p,
+        orientation: r,
+        twist: Vec6::zeros(),
+    }
+}
+
+/// What a closed loop hands to its per-step check.
+struct Step<'a> {
+    k: usize,
+    q: JointVec<6>,
+    qd: JointVec<6>,
+    tau_ext: JointVec<6>,
+    prev: Option<JointVec<6>>,
+    cmd: &'a Command<6>,
+}
+
+/// A closed loop from `(q, q̇)` (the previous command `prev`, if the controller took a step at
+/// `t = −dt`): the RK4 plant of `tests/common` (the controller's model, a
+/// perfect torque sensor, 4 sub-steps), `push(t, ρ, v)` the operator's force on the tool (N);
+/// `check` sees every step with the state it was computed from and the previous command.
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
+fn run(
+    ctrl: &mut Controller<6>,
+    mut q: JointVec<6>,
+    mut qd: JointVec<6>,
+    mut prev: Option<JointVec<6>>,
+    steps: usize,
+    reference: Reference,
+    push: &dyn Fn(f64, &Vector3<f64>, &Vector3<f64>) -> Vector3<f64>,
+    check: &mut dyn FnMut(&Controller<6>, &mut Data<6>, Step<'_>),
+) {
+    let m = ctrl.model().clone();
+    let mut d = Data::new(&m);
+    for k in 0..steps {
+        let t = k as f64 * DT;
+        forward_kinematics_velocity(&m, &mut d, &q, &qd);
+        tool_jacobian(&m, &mut d);
+        let rho = d.o_t_ee.translation.vector;
+        let v = (d.jacobian * qd).fixed_rows::<3>(0).into_owned();
+        let f = push(t, &rho, &v);
+        let tau_ext = d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0));
+        let cmd = ctrl.step(&StepInput {
+            time: t,
+            q,
+            qd,
+            external: ExternalEstimate::JointTorque(tau_ext),
+            reference,
+        });
+        assert!(
+            !matches!(cmd.record.status, StepStatus::Fault(_)),
+            "step {k}: {:?}",
+            cmd.record.status
+        );
+        check(
+            ctrl,
+            &mut d,
+            Step {
+                k,
+                q,
+                qd,
+                tau_ext,
+                prev,
+                cmd: &cmd,
+            },
+        );
+        prev = Some(cmd.tau_without_gravity);
+        rk4(&m, &mut d, &mut q, &mut qd, &(cmd.tau + tau_ext), DT, 4);
+        assert!(q.iter().chain(qd.iter()).all(|x| x.is_finite()));
+    }
+}
+
+fn no_push(_: f64, _: &Vector3<f64>, _: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::zeros()
+}
+
+fn settings_with(limits: bool, rate: f64) -> Settings {
+    Settings {
+        torque_rate_limit: rate,
+        limits: LimitSettings {
+            enabled: limits,
+            ..LimitSettings::default()
+        },
+        ..Settings::default()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 1. Hard rows.
+
+/// Joint 4 (index 3) 2 cm below its upper limit, held at rest by the previous command, then
+/// moving toward the limit at 2 rad/s (an impact), with a torque rate of 5 Nm/s (5 mNm per
+/// step): no torque within the rate box can brake it as the barrier asks (shown below from the
+/// model's `M⁻¹` alone), so the safety rows are relaxed, the step says so, and the torque rate
+/// and effort still hold on every step.
+#[test]
+fn hard_rows_hold_when_the_joint_barrier_cannot() {
+    let rate = 5.0;
+    let mut ctrl = Controller::new(model(), settings_with(true, rate), &[]).unwrap();
+    let jb = JointBarriers::of(&ctrl);
+    let m = model();
+    let mut q = q0();
+    q[3] = jb.upper[3] - 0.02;
+    let hold = ctrl.step(&StepInput {
+        time: -DT,
+        q,
+        qd: JointVec::zeros(),
+        external: ExternalEstimate::JointTorque(JointVec::zeros()),
+        reference: reference_at(&q),
+    });
+    let mut qd = JointVec::<6>::zeros();
+    qd[3] = 2.0;
+    let (mut relaxed, mut proven, mut steps) = (0, 0, 0);
+    let mut worst = HardCheck::default();
+    run(
+        &mut ctrl,
+        q,
+        qd,
+        Some(hold.tau_without_gravity),
+        60,
+        reference_at(&q),
+        &no_push,
+        &mut |ctrl, d, st| {
+            let what = format!("step {}", st.k);
+            let hc = assert_hard_rows(ctrl, d, &st.q, st.prev.as_ref(), st.cmd, &what);
+            worst.max_rate = worst.max_rate.max(hc.max_rate);
+            worst.max_effort_ratio = worst.max_effort_ratio.max(hc.max_effort_ratio);
+            let rec = &st.cmd.record;
+            assert!(!rec.flags.contains(StepFlag::HardRelaxed), "{what}");
+            assert_eq!(rec.hard_relaxation, 0.0, "{what}");
+            steps += 1;
+            let Some(prev) = st.prev else { return };
+            // The smallest q̈₃ that any τ_ng in the rate box [prev − r, prev + r] gives,
+            // q̈ = M⁻¹(τ_ng + τ_ext − C q̇): beyond the barrier's bound, no hard-feasible command
+            // meets the safety rows (the effort rows only shrink the box further).
+            let (minv, cqd, _) = joint_dynamics(&m, d, &st.q, &st.qd);
+            let r = rate * DT;
+            let centre = (minv * (prev + st.tau_ext - cqd))[3];
+            let spread: f64 = (0..6).map(|i| minv[(3, i)].abs() * r).sum();
+            let bound = jb.upper_bound(3, st.q[3], st.qd[3]);
+            let infeasible = centre - spread > bound + 1e-9 * centre.abs().max(1.0);
+            if infeasible {
+                proven += 1;
+                assert!(
+                    rec.flags.contains(StepFlag::QpInfeasible)
+                        && rec.flags.contains(StepFlag::JointLimitRelaxed),
+                    "{what}: no command in the rate box brakes joint 4 (q̈ ≥ {} > {bound}), \
+                     flags {}",
+                    centre - spread,
+                    rec.flags
+                );
+                assert!(rec.safety_relaxation > 0.0, "{what}");
+            }
+            if rec.flags.contains(StepFlag::QpInfeasible) {
+                relaxed += 1;
+            }
+        },
+    );
+    println!(
+        "joint barrier vs rate {rate} Nm/s: {relaxed}/{steps} steps relaxed, {proven} proven \
+         infeasible; max |Δ(τ−G)|/dt {:.6} Nm/s, max |τ|/τ_max {:.3}",
+        worst.max_rate, worst.max_effort_ratio
+    );
+    assert!(proven > 0, "the scenario never made the barrier infeasible");
+}
+
+/// An abrupt operator push of 200 N toward an egg whose surface is 1 cm from the tool: the
+/// torque-rate limit (1000 Nm/s) lets the command answer by only ~1 Nm per step, so the
+/// obstacle row cannot hold (proven from the model below); the rate and effort hold on every
+/// step and the relaxed steps are flagged `obstacle_relaxed`.
+#[test]
+fn hard_rows_hold_when_the_obstacle_barrier_cannot() {
+    let egg = egg([0.0, 0.06, 0.0]);
+    let mut ctrl = Controller::new(model(), Settings::default(), &[egg]).unwrap();
+    let m = model();
+    let s = ctrl.settings().clone();
+    let sp = sphere_of(&egg);
+    let centre = Vector3::from(sp.center);
+    let push = move |t: f64, rho: &Vector3<f64>, _: &Vector3<f64>| {
+        if t >= 0.05 {
+            (centre - rho).normalize() * 200.0
+        } else {
+            Vector3::zeros()
+        }
+    };
+    let (mut relaxed, mut proven, mut steps) = (0, 0, 0);
+    let mut worst = HardCheck::default();
+    let mut min_margin = f64::INFINITY;
+    run(
+        &mut ctrl,
+        q0(),
+        JointVec::zeros(),
+        None,
+        250,
+        hold_start(),
+        &push,
+        &mut |ctrl, d, st| {
+            let what = format!("step {}", st.k);
+            let hc = assert_hard_rows(ctrl, d, &st.q, st.prev.as_ref(), st.cmd, &what);
+            worst.max_rate = worst.max_rate.max(hc.max_rate);
+            worst.max_effort_ratio = worst.max_effort_ratio.max(hc.max_effort_ratio);
+            let rec = &st.cmd.record;
+            assert!(!rec.flags.contains(StepFlag::HardRelaxed), "{what}");
+            steps += 1;
+            if rec.flags.contains(StepFlag::QpInfeasible) {
+                relaxed += 1;
+            }
+            let (rho, v) = tool_state(&m, d, &st.q, &st.qd);
+            let dr = rho - centre;
+            let margin = dr.norm() - sp.safety_distance;
+            min_margin = min_margin.min(margin);
+            let Some(prev) = st.prev else { return };
+            if margin.abs() < 1e-3 {
+                return;
+            }
+            // ḣ is affine in the torque: ḣ(τ) = ḣ(τ_cmd) + gᵀ(τ − τ_cmd) with
+            // g = ∂(n̂ᵀ v̇)/∂τ = n̂ᵀ (J M⁻¹)_lin. Its largest value over the rate box: if even
+            // that misses −γ h^Z, no hard-feasible command meets the row.
+            let (minv, _, _) = joint_dynamics(&m, d, &st.q, &st.qd);
+            tool_jacobian(&m, d);
+            let n = dr / dr.norm();
+            let gvec = (d.jacobian.fixed_rows::<3>(0) * minv).tr_mul(&n);
+            let r = s.torque_rate_limit * DT;
+            let ng = st.cmd.tau_without_gravity;
+            let best: f64 = (0..6)
+                .map(|i| (gvec[i] * (prev[i] + r - ng[i])).max(gvec[i] * (prev[i] - r - ng[i])))
+                .sum();
+            let tau = st.cmd.tau + st.tau_ext;
+            let hdot =
+                hdot_along_dynamics(&m, d, &sp, s.a_br, &st.q, &st.qd, &tau, margin, v.norm());
+            let h = barrier_value(&sp, s.a_br, &rho, &v);
+            let need = -s.gamma * h.powi(s.z as i32);
+            // 1e-6 max(1, |ḣ|): the difference's tolerance (`assert_obstacle_barriers`).
+            if hdot + best < need - 1e-6 * hdot.abs().max(1.0) {
+                proven += 1;
+                assert!(
+                    rec.flags.contains(StepFlag::QpInfeasible)
+                        && rec.flags.contains(StepFlag::ObstacleRelaxed),
+                    "{what}: no command in the rate box meets the egg's row (ḣ ≤ {} < {need}), \
+                     flags {}",
+                    hdot + best,
+                    rec.flags
+                );
+            }
+        },
+    );
+    println!(
+        "200 N push vs 1000 Nm/s: {relaxed}/{steps} steps relaxed, {proven} proven infeasible; \
+         max |Δ(τ−G)|/dt {:.3} Nm/s, max |τ|/τ_max {:.3}, min margin {:.4} m",
+        worst.max_rate, worst.max_effort_ratio, min_margin
+    );
+    assert!(proven > 0, "the push never made the egg's row infeasible");
+}
