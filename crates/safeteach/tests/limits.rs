@@ -591,3 +591,214 @@ fn hard_rows_hold_when_the_obstacle_barrier_cannot() {
     );
     assert!(proven > 0, "the push never made the egg's row infeasible");
 }
+
+// ---------------------------------------------------------------------------------------------
+// 2. Safety rows, where they are feasible with the hard rows.
+
+/// The largest excursion of `q` beyond the position limits over a closed loop that pulls joint
+/// 4 (index 3) toward a tool pose whose joint 4 is 0.17 rad past its upper limit, with and
+/// without the limit rows; and the per-step checks of the hard rows and of `q̈` against the
+/// barriers when the limits are on.
+fn joint_limit_pull(limits: bool) -> (f64, usize, usize) {
+    let mut ctrl = Controller::new(model(), settings_with(limits, 1000.0), &[]).unwrap();
+    let lim = *ctrl.model().limits();
+    let jb = limits.then(|| JointBarriers::of(&ctrl));
+    let m = model();
+    let mut start = q0();
+    start[3] = -0.4;
+    let mut target = start;
+    target[3] = 0.1;
+    let (mut worst_excursion, mut active, mut relaxed) = (f64::NEG_INFINITY, 0, 0);
+    run(
+        &mut ctrl,
+        start,
+        JointVec::zeros(),
+        None,
+        2000,
+        reference_at(&target),
+        &no_push,
+        &mut |ctrl, d, st| {
+            for j in 0..6 {
+                let out = (st.q[j] - lim.upper[j]).max(lim.lower[j] - st.q[j]);
+                worst_excursion = worst_excursion.max(out);
+            }
+            let Some(jb) = &jb else { return };
+            let rec = &st.cmd.record;
+            let what = format!("step {}", st.k);
+            assert_hard_rows(ctrl, d, &st.q, st.prev.as_ref(), st.cmd, &what);
+            if rec.flags.contains(StepFlag::JointLimitActive) {
+                active += 1;
+            }
+            if rec.flags.contains(StepFlag::QpInfeasible) {
+                relaxed += 1;
+            } else {
+                let tau = st.cmd.tau;
+                assert_joint_barriers(jb, &m, d, &st.q, &st.qd, &tau, &st.tau_ext, &what);
+            }
+        },
+    );
+    (worst_excursion, active, relaxed)
+}
+
+/// A reference beyond joint 4's upper limit: without the limit rows the impedance drives the
+/// joint past it; with them, `q̈` meets every joint barrier on every step and `q` stays within
+/// the limits.
+#[test]
+fn joint_barrier_keeps_q_within_its_limits() {
+    let (free, _, _) = joint_limit_pull(false);
+    let (limited, active, relaxed) = joint_limit_pull(true);
+    println!(
+        "largest excursion beyond a position limit: {free:.4} rad without the limit rows, \
+         {limited:.3e} rad with them ({active} steps joint_limit_active, {relaxed} relaxed)"
+    );
+    assert!(
+        free > 0.1,
+        "the reference does not pull past the limit: {free}"
+    );
+    assert!(active > 0);
+    assert_eq!(relaxed, 0);
+    assert!(limited <= 0.0, "q beyond its limit by {limited} rad");
+}
+
+/// The smallest margin `‖ρ − ρ_o‖ − D_s` of the tool (recomputed from the plant's `q`) while an
+/// operator pushes it with 30 N (ramped in over 0.2 s) toward the centre of an egg whose surface
+/// is 7 cm away, with the egg as an obstacle or without (the push alone); with it, every step
+/// is checked: hard rows, and the obstacle and joint barriers along the true dynamics.
+fn egg_push(with_obstacle: bool) -> (f64, usize, usize, usize) {
+    let egg = egg([0.0, 0.12, 0.0]);
+    let sp = sphere_of(&egg);
+    let centre = Vector3::from(sp.center);
+    let obstacles: &[Obstacle] = if with_obstacle { &[egg] } else { &[] };
+    let mut ctrl = Controller::new(model(), Settings::default(), obstacles).unwrap();
+    let jb = JointBarriers::of(&ctrl);
+    let m = model();
+    let push = move |t: f64, rho: &Vector3<f64>, _: &Vector3<f64>| {
+        (centre - rho).normalize() * (30.0 * (t / 0.2).min(1.0))
+    };
+    let (mut min_margin, mut active, mut relaxed, mut checked) = (f64::INFINITY, 0, 0, 0);
+    run(
+        &mut ctrl,
+        q0(),
+        JointVec::zeros(),
+        None,
+        1500,
+        hold_start(),
+        &push,
+        &mut |ctrl, d, st| {
+            let (rho, _) = tool_state(&m, d, &st.q, &st.qd);
+            min_margin = min_margin.min((rho - centre).norm() - sp.safety_distance);
+            if !with_obstacle {
+                return;
+            }
+            let rec = &st.cmd.record;
+            let what = format!("step {}", st.k);
+            assert_hard_rows(ctrl, d, &st.q, st.prev.as_ref(), st.cmd, &what);
+            if rec.row_active[0] {
+                active += 1;
+            }
+            if rec.flags.contains(StepFlag::QpInfeasible) {
+                relaxed += 1;
+                return;
+            }
+            checked += assert_obstacle_barriers(ctrl, d, &st.q, &st.qd, st.cmd, &st.tau_ext, &what);
+            let tau = st.cmd.tau;
+            assert_joint_barriers(&jb, &m, d, &st.q, &st.qd, &tau, &st.tau_ext, &what);
+        },
+    );
+    (min_margin, active, relaxed, checked)
+}
+
+/// A steady 30 N push toward an egg: without the obstacle the tool enters the safety sphere;
+/// with it the barrier holds along the true dynamics on every step and the tool stays out.
+#[test]
+fn obstacle_barrier_keeps_the_tool_out() {
+    let (free, _, _, _) = egg_push(false);
+    let (kept, active, relaxed, checked) = egg_push(true);
+    println!(
+        "smallest margin to D_s: {free:.4} m pushed without the obstacle, {kept:.3e} m with it \
+         ({active} steps with the row active, {relaxed} relaxed, {checked} checked along the \
+         dynamics)"
+    );
+    assert!(free < -0.01, "the push does not reach the sphere: {free}");
+    assert!(active > 0);
+    assert_eq!(relaxed, 0);
+    assert!(kept >= 0.0, "the tool entered the sphere by {} m", -kept);
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3. Tracking.
+
+/// No row active (a state well inside every limit, slow, the egg 0.5 m away, an external
+/// torque that accelerates no joint near its barriers' bounds (the wrist's inertia is small:
+/// 0.05 Nm there, 0.5 Nm elsewhere), the same input twice so that the rate rows of the second step are centred on
+/// the first command): the QP
+/// returns `k^d` itself, the status is nominal, and the command is the impedance (22) sent by
+/// (16), `τ = Jᵀ k^d − τ̂_ext + G`, as computed here from the dynamics crate.
+#[test]
+fn with_no_row_active_the_command_is_the_nominal_impedance() {
+    let m = model();
+    let s = Settings::default();
+    let mut ctrl = Controller::new(m.clone(), s.clone(), &[egg([0.0, 0.5, 0.0])]).unwrap();
+    let mut g = Gen(9);
+    let q = q0() + g.vec6(0.05);
+    let qd = g.vec6(0.02);
+    let tau_ext = g
+        .vec6(0.5)
+        .component_mul(&Vec6::new(1.0, 1.0, 1.0, 1.0, 0.1, 0.1));
+    let (rho, rot) = tool_pose(&m, &q);
+    let offset = Vector3::new(0.01, -0.005, 0.008);
+    let reference = Reference {
+        position: rho + offset,
+        orientation: rot,
+        twist: Vec6::new(0.01, 0.0, -0.01, 0.0, 0.0, 0.0),
+    };
+    // The impedance (22) at (q, q̇): Δξ = [ρ_d − ρ; 0] (same orientation), ξ̇ = J q̇,
+    // F̂_ext = J⁻ᵀ τ̂_ext.
+    let mut d = Data::new(&m);
+    forward_kinematics_velocity(&m, &mut d, &q, &qd);
+    tool_jacobian(&m, &mut d);
+    gravity(&m, &mut d);
+    let jac = d.jacobian;
+    let xid = jac * qd;
+    let fext = jac.transpose().try_inverse().unwrap() * tau_ext;
+    let kmat = Mat6::from_diagonal(&Vec6::from(s.stiffness));
+    let dmat = Mat6::from_diagonal(&Vec6::from(s.damping));
+    let dxi = Vec6::new(offset.x, offset.y, offset.z, 0.0, 0.0, 0.0);
+    let kd = kmat * dxi - dmat * (xid - reference.twist) + fext;
+    let tau = jac.tr_mul(&kd) - tau_ext + d.gravity;
+    for k in 0..2 {
+        let cmd = ctrl.step(&StepInput {
+            time: k as f64 * DT,
+            q,
+            qd,
+            external: ExternalEstimate::JointTorque(tau_ext),
+            reference,
+        });
+        let r = &cmd.record;
+        assert_eq!(r.status, StepStatus::Nominal, "step {k}: flags {}", r.flags);
+        assert_eq!(r.u, r.kd, "step {k}");
+        assert_eq!(r.du, Vec6::zeros(), "step {k}");
+        assert_eq!(r.qp.active, 0, "step {k}");
+        assert_eq!((r.safety_relaxation, r.hard_relaxation), (0.0, 0.0));
+        for f in [
+            StepFlag::JointLimitActive,
+            StepFlag::TorqueLimitActive,
+            StepFlag::TorqueClamped,
+            StepFlag::QpInfeasible,
+        ] {
+            assert!(!r.flags.contains(f), "step {k}: {}", r.flags);
+        }
+        // Two routes to J⁻ᵀ τ̂_ext (nalgebra's LU here, the controller's own inverse), both
+        // exact to the rounding cond(J) ε |F̂| with cond(J) ≈ 10: 1e-10 relative is ample.
+        let tol_kd = 1e-10 * (1.0 + kd.amax());
+        assert!((r.kd - kd).amax() < tol_kd, "k^d {:?} vs {:?}", r.kd, kd);
+        // τ: the same rounding through Jᵀ (‖J‖ ≈ 1).
+        let tol_tau = 1e-10 * (1.0 + tau.amax() + kd.amax());
+        assert!(
+            (cmd.tau - tau).amax() < tol_tau,
+            "τ {:?} vs {:?}",
+            cmd.tau,
+            tau
+        );
+    }
+}
