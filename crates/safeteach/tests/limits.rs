@@ -187,46 +187,82 @@ fn joint_dynamics(
     (minv, d.coriolis_qd, d.gravity)
 }
 
-/// Asserts every joint barrier (`ḣ + γ h ≥ 0`) for the arm at `(q, q̇)` under the command `cmd`
-/// and the external torque `tau_ext`: `q̈` from the model's forward dynamics (ABA). Returns the
-/// largest ratio of a violation to its tolerance (≤ 1 when all hold; negative when all hold
-/// with slack).
+/// The arm at one step, as the checks of the safety rows see it: the state the command was
+/// computed from, the command's torque `τ`, the external torque the arm really feels, and the
+/// safety relaxation `t_S` the step reported (0: every safety row must hold).
+struct ArmStep {
+    q: JointVec<6>,
+    qd: JointVec<6>,
+    tau: JointVec<6>,
+    tau_ext: JointVec<6>,
+    relaxation: f64,
+    /// `‖u‖₁ + ‖k^d‖₁` of the step's QP (N, Nm), the scale its tolerances are relative to.
+    qp_scale: f64,
+    /// Whether to check the velocity barriers (they carry no robust margin, so they are not
+    /// checked under an estimate error).
+    velocity: bool,
+}
+
+impl ArmStep {
+    fn of(q: &JointVec<6>, qd: &JointVec<6>, cmd: &Command<6>, tau_ext: &JointVec<6>) -> Self {
+        Self {
+            q: *q,
+            qd: *qd,
+            tau: cmd.tau,
+            tau_ext: *tau_ext,
+            relaxation: cmd.record.safety_relaxation,
+            qp_scale: cmd.record.u.abs().sum() + cmd.record.kd.abs().sum(),
+            velocity: true,
+        }
+    }
+}
+
+/// Asserts every joint barrier (`ḣ + γ h ≥ 0`) for the arm of `st`: `q̈` from the model's
+/// forward dynamics (ABA) under `τ + τ_ext`. A relaxed step may miss a row by `t_S ‖a‖`, the
+/// row `a = (M⁻¹Jᵀ)_j` of `q̈_j` in `u` (`qp/priority.rs`): in `q̈` units that is
+/// `t_S ‖(M⁻¹Jᵀ)_j‖`. Returns the largest ratio of a violation (beyond that allowance) to its
+/// tolerance (≤ 1 when all hold; negative when all hold with slack).
 ///
-/// Tolerance: the QP holds a row to `FEAS_TOL` (~1e-12) relative to its data and the
-/// controller builds `q̈` by a Cholesky solve while ABA is another route, both exact up to
+/// Tolerance: the QP holds a row (and the hard rows, which the last clamp then enforces
+/// exactly) to `FEAS_TOL` (~1e-12) relative to its data, whose size in joint torque is
+/// `‖J_i‖ (‖u‖₁ + ‖k^d‖₁)` (near a singular `J`, `u` is huge and `Jᵀu` cancels to a small `τ`);
+/// the controller builds `q̈` by a Cholesky solve while ABA is another route, both exact up to
 /// rounding amplified by the condition of `M` (≲ 1e3 for the Panda's wrist): 1e-9 of the scale
-/// `Σ_i |M⁻¹_ji| (|τ_i| + |τ_ext,i| + |(C q̇)_i| + |G_i|) + γ|h| + |h' q̇|` of the terms summed.
+/// `Σ_i |M⁻¹_ji| (|τ_i| + |τ_ext,i| + |(C q̇)_i| + |G_i| + ‖J_i‖ (‖u‖₁ + ‖k^d‖₁)) + γ|h| + |h' q̇|`
+/// of the terms summed.
 fn assert_joint_barriers(
     jb: &JointBarriers,
     m: &Model<6>,
     d: &mut Data<6>,
-    q: &JointVec<6>,
-    qd: &JointVec<6>,
-    tau: &JointVec<6>,
-    tau_ext: &JointVec<6>,
+    st: &ArmStep,
     what: &str,
 ) -> f64 {
+    let (q, qd) = (&st.q, &st.qd);
     let (minv, cqd, g) = joint_dynamics(m, d, q, qd);
-    let qdd = forward_dynamics(m, d, q, qd, &(tau + tau_ext)).expect("ABA");
-    let terms = tau.abs() + tau_ext.abs() + cqd.abs() + g.abs();
+    let b = minv * d.jacobian.transpose();
+    let qp_data = JointVec::<6>::from_fn(|i, _| d.jacobian.column(i).norm() * st.qp_scale);
+    let qdd = forward_dynamics(m, d, q, qd, &(st.tau + st.tau_ext)).expect("ABA");
+    let terms = st.tau.abs() + st.tau_ext.abs() + cqd.abs() + g.abs() + qp_data;
     let mut worst = f64::NEG_INFINITY;
     for j in 0..6 {
         let (s, _) = jb.slacks(j, q[j], qd[j], qdd[j]);
         let lin = (0..6).map(|i| minv[(j, i)].abs() * terms[i]).sum::<f64>();
         let scale = lin + (jb.gp + jb.gv) * (jb.vmax[j] + qd[j].abs()) + qd[j].abs() / jb.tr[j];
         let tol = 1e-9 * scale.max(1.0);
-        for (k, slack) in s.iter().enumerate() {
+        let allowance = st.relaxation * b.row(j).norm();
+        let n = if st.velocity { 4 } else { 2 };
+        for (k, slack) in s.iter().take(n).enumerate() {
             let name = [
                 "upper position",
                 "lower position",
                 "upper velocity",
                 "lower velocity",
             ][k];
-            worst = worst.max(-slack / tol);
+            worst = worst.max(-(slack + allowance) / tol);
             assert!(
-                *slack >= -tol,
-                "{what}: joint {j} {name} barrier violated: ḣ + γh = {slack} (tol {tol:.1e}) \
-                 at q = {}, q̇ = {}, q̈ = {}",
+                slack + allowance >= -tol,
+                "{what}: joint {j} {name} barrier violated: ḣ + γh = {slack} (allowed −{allowance:e}, \
+                 tol {tol:.1e}) at q = {}, q̇ = {}, q̈ = {}",
                 q[j],
                 qd[j],
                 qdd[j]
@@ -256,7 +292,7 @@ fn hdot_along_dynamics(
     speed: f64,
 ) -> f64 {
     let delta = 1e-4f64.min(0.01 * s.abs() / speed.max(1e-9));
-    let mut h_at = |dt: f64, d: &mut Data<6>| {
+    let h_at = |dt: f64, d: &mut Data<6>| {
         let (mut qa, mut va) = (*q, *qd);
         rk4(m, d, &mut qa, &mut va, tau, dt, 10);
         forward_kinematics_velocity(m, d, &qa, &va);
@@ -289,28 +325,26 @@ fn sphere_of(o: &Obstacle) -> Sphere {
     }
 }
 
-/// Asserts the barrier condition `ḣ + γ h^Z ≥ 0` of every obstacle along the true dynamics
-/// (exact forms only: the paper and kinematic forms approximate `v̇` by design). Skips an
-/// obstacle whose surface is within 1 mm of the tool (where `h` has the square root's
-/// singularity, unresolvable by differences). Returns how many obstacles were checked.
+/// Asserts the barrier condition `ḣ + γ h^Z ≥ 0` of every obstacle for the arm of `st` along
+/// its true dynamics (exact forms only: the paper and kinematic forms approximate `v̇` by
+/// design); a relaxed step may miss it by `t_S ‖a‖ / ‖Δρ‖` (the row `a u ≤ b` is (41)
+/// multiplied by `‖Δρ‖`; `a` from the record, for its norm only). Skips an obstacle whose
+/// surface is within 1 mm of the tool (where `h` has the square root's singularity,
+/// unresolvable by differences). Returns how many obstacles were checked.
 ///
 /// Tolerance: the difference's error (`1e-7 max(1, |ḣ|)`, see [`hdot_along_dynamics`], with a
 /// factor 10 for the RK4 error of 10 sub-steps over `δ`) plus the QP's tolerance on the row,
-/// 1e-9 of `|b| + ‖a‖ ‖u‖` (the row is (41) multiplied by `‖Δρ‖`, so divided by it here).
-#[allow(clippy::too_many_arguments)]
+/// 1e-9 of `(|b| + ‖a‖ ‖u‖) / ‖Δρ‖`.
 fn assert_obstacle_barriers(
     ctrl: &Controller<6>,
     d: &mut Data<6>,
-    q: &JointVec<6>,
-    qd: &JointVec<6>,
-    cmd: &Command<6>,
-    tau_ext: &JointVec<6>,
+    st: &ArmStep,
+    rec: &StepRecord,
     what: &str,
 ) -> usize {
     let s = ctrl.settings();
     let m = ctrl.model();
-    let (rho, v) = tool_state(m, d, q, qd);
-    let rec = &cmd.record;
+    let (rho, v) = tool_state(m, d, &st.q, &st.qd);
     let mut checked = 0;
     for (i, o) in ctrl.obstacles().iter().enumerate() {
         let sp = sphere_of(o);
@@ -320,15 +354,17 @@ fn assert_obstacle_barriers(
             continue;
         }
         let h = barrier_value(&sp, s.a_br, &rho, &v);
-        let tau = cmd.tau + tau_ext;
-        let hdot = hdot_along_dynamics(m, d, &sp, s.a_br, q, qd, &tau, margin, v.norm());
+        let tau = st.tau + st.tau_ext;
+        let hdot = hdot_along_dynamics(m, d, &sp, s.a_br, &st.q, &st.qd, &tau, margin, v.norm());
         let slack = hdot + s.gamma * h.powi(s.z as i32);
-        let qp_tol = 1e-9 * (rec.b_cbf[i].abs() + rec.a_cbf[i].norm() * rec.u.norm()) / dr.norm();
+        let (a, b) = (rec.a_cbf[i], rec.b_cbf[i]);
+        let allowance = st.relaxation * a.norm() / dr.norm();
+        let qp_tol = 1e-9 * (b.abs() + a.norm() * rec.u.norm()) / dr.norm();
         let tol = 1e-6 * hdot.abs().max(1.0) + qp_tol;
         assert!(
-            slack >= -tol,
-            "{what}: obstacle {i} barrier violated: ḣ + γh^Z = {slack} (tol {tol:.1e}), h = {h}, \
-             ḣ = {hdot}, margin {margin} m"
+            slack + allowance >= -tol,
+            "{what}: obstacle {i} barrier violated: ḣ + γh^Z = {slack} (allowed −{allowance:.3e}, \
+             tol {tol:.1e}), h = {h}, ḣ = {hdot}, margin {margin} m"
         );
         checked += 1;
     }
@@ -632,8 +668,8 @@ fn joint_limit_pull(limits: bool) -> (f64, usize, usize) {
             if rec.flags.contains(StepFlag::QpInfeasible) {
                 relaxed += 1;
             } else {
-                let tau = st.cmd.tau;
-                assert_joint_barriers(jb, &m, d, &st.q, &st.qd, &tau, &st.tau_ext, &what);
+                let arm = ArmStep::of(&st.q, &st.qd, st.cmd, &st.tau_ext);
+                assert_joint_barriers(jb, &m, d, &arm, &what);
             }
         },
     );
@@ -700,9 +736,9 @@ fn egg_push(with_obstacle: bool) -> (f64, usize, usize, usize) {
                 relaxed += 1;
                 return;
             }
-            checked += assert_obstacle_barriers(ctrl, d, &st.q, &st.qd, st.cmd, &st.tau_ext, &what);
-            let tau = st.cmd.tau;
-            assert_joint_barriers(&jb, &m, d, &st.q, &st.qd, &tau, &st.tau_ext, &what);
+            let arm = ArmStep::of(&st.q, &st.qd, st.cmd, &st.tau_ext);
+            checked += assert_obstacle_barriers(ctrl, d, &arm, rec, &what);
+            assert_joint_barriers(&jb, &m, d, &arm, &what);
         },
     );
     (min_margin, active, relaxed, checked)
@@ -729,11 +765,11 @@ fn obstacle_barrier_keeps_the_tool_out() {
 // 3. Tracking.
 
 /// No row active (a state well inside every limit, slow, the egg 0.5 m away, an external
-/// torque that accelerates no joint near its barriers' bounds (the wrist's inertia is small:
-/// 0.05 Nm there, 0.5 Nm elsewhere), the same input twice so that the rate rows of the second step are centred on
-/// the first command): the QP
-/// returns `k^d` itself, the status is nominal, and the command is the impedance (22) sent by
-/// (16), `τ = Jᵀ k^d − τ̂_ext + G`, as computed here from the dynamics crate.
+/// torque that accelerates no joint near its barriers' bounds: 0.5 Nm, 0.05 Nm on the wrist,
+/// whose inertia is small; the same input twice, so that the rate rows of the second step are
+/// centred on the first command): the QP returns `k^d` itself, the status is nominal, and the
+/// command is the impedance (22) sent by (16), `τ = Jᵀ k^d − τ̂_ext + G`, as computed here from
+/// the dynamics crate.
 #[test]
 fn with_no_row_active_the_command_is_the_nominal_impedance() {
     let m = model();
@@ -801,4 +837,266 @@ fn with_no_row_active_the_command_is_the_nominal_impedance() {
             tau
         );
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 4. Property: random states with random stacked limits.
+
+/// Uniform in `[lo, hi)` from the test generator.
+fn uniform(g: &mut Gen, lo: f64, hi: f64) -> f64 {
+    lo + (g.next() + 1.0) / 2.0 * (hi - lo)
+}
+
+/// A joint state drawn per joint inside (60 %), near (within 0.05 rad, 25 %) or outside (up to
+/// 0.1 rad, 15 %) the position limits, the speed up to the velocity limit (up to a third of it
+/// for half the joints).
+fn random_state(g: &mut Gen, lim: &JointLimits<6>) -> (JointVec<6>, JointVec<6>) {
+    let mut q = JointVec::<6>::zeros();
+    for j in 0..6 {
+        let (lo, hi) = (lim.lower[j], lim.upper[j]);
+        let side = if g.next() < 0.0 { lo } else { hi };
+        let inward = if side == lo { 1.0 } else { -1.0 };
+        let mode = g.next();
+        q[j] = if mode < 0.2 {
+            uniform(g, lo, hi)
+        } else if mode < 0.7 {
+            side + inward * uniform(g, 0.0, 0.05)
+        } else {
+            side - inward * uniform(g, 0.0, 0.1)
+        };
+    }
+    let qd = JointVec::<6>::from_fn(|j, _| {
+        let share = if g.next() < 0.0 { 1.0 / 3.0 } else { 1.0 };
+        g.next() * share * lim.velocity[j]
+    });
+    (q, qd)
+}
+
+/// Random settings of every limit row: the braking share, the deceleration (derived, one value,
+/// or one per joint), both γ, the position margin, the torque rate (10 to 5000 Nm/s), the
+/// dynamics form and the external-torque error bound.
+fn random_settings(g: &mut Gen, k_c: f64) -> Settings {
+    let pick = g.next();
+    let joint_deceleration = if pick < -0.33 {
+        None
+    } else if pick < 0.33 {
+        Some(PerJoint::All(uniform(g, 2.0, 60.0)))
+    } else {
+        Some(PerJoint::Each(std::array::from_fn(|_| {
+            uniform(g, 2.0, 150.0)
+        })))
+    };
+    let form = DynamicsForm::ALL[((g.next() + 1.0) * 2.0) as usize % 4];
+    let position_margin = if g.next() < 0.0 {
+        0.0
+    } else {
+        uniform(g, 0.0, 0.1)
+    };
+    let delta = if g.next() < 0.0 {
+        0.0
+    } else {
+        uniform(g, 0.0, 0.5)
+    };
+    Settings {
+        form,
+        k_c: Some(k_c),
+        torque_rate_limit: 10f64.powf(uniform(g, 1.0, 3.7)),
+        external_torque_error: PerJoint::All(delta),
+        limits: LimitSettings {
+            enabled: true,
+            braking_torque_share: uniform(g, 0.1, 1.0),
+            joint_deceleration,
+            position_gamma: uniform(g, 1.0, 50.0),
+            velocity_gamma: uniform(g, 1.0, 50.0),
+            position_margin,
+        },
+        ..Settings::default()
+    }
+}
+
+/// What the property test saw over all cases (to show that every kind of row was exercised).
+#[derive(Debug, Default)]
+struct Seen {
+    steps: usize,
+    relaxed: usize,
+    relaxed_first_step: usize,
+    joint_limit_relaxed: usize,
+    obstacle_relaxed: usize,
+    hard_relaxed: usize,
+    safety_checked: usize,
+    /// Steps not relaxed with some joint or obstacle row active.
+    checked_with_rows_active: usize,
+    /// Steps whose command the last clamp changed by more than 1e-9 Nm without `hard_relaxed`.
+    clamped_without_hard_relaxed: usize,
+    obstacle_checks: usize,
+    joint_rows_active: usize,
+    torque_rows_active: usize,
+    obstacle_rows_active: usize,
+    disjoint: usize,
+    robust_checked: usize,
+    worst_joint_ratio: f64,
+}
+
+/// One case: a random controller, a first step at a random state (which leaves the previous
+/// command of the rate rows), then a step at the state that the plant reached from it in 1 ms
+/// (semi-implicit Euler on the forward dynamics) or at an unrelated random state (a previous
+/// command that the next step's rate rows must still hold to). Both steps are checked.
+fn stacked_limits_case(seed: u64, k_c: f64, seen: &mut Seen) {
+    let m = model();
+    let lim = *m.limits();
+    let mut g = Gen(seed);
+    let settings = random_settings(&mut g, k_c);
+    let (q1, qd1) = random_state(&mut g, &lim);
+    let scale = JointVec::<6>::from_fn(|j, _| 0.2 * lim.effort[j]);
+    let tau1 = g.vec6(1.0).component_mul(&scale);
+    let mut d = Data::new(&m);
+    let (rho, rot) = tool_pose(&m, &q1);
+    let n_obstacles = ((g.next() + 1.0) * 2.0) as usize;
+    let obstacles: Vec<Obstacle> = (0..n_obstacles)
+        .map(|_| {
+            let dir = Vector3::new(g.next(), g.next(), g.next()).normalize();
+            Obstacle::Sphere(Sphere {
+                center: (rho + dir * uniform(&mut g, 0.0, 0.3)).into(),
+                safety_distance: uniform(&mut g, 0.03, 0.1),
+            })
+        })
+        .collect();
+    let turn = UnitQuaternion::from_scaled_axis(Vector3::new(g.next(), g.next(), g.next()) * 0.1);
+    let reference = Reference {
+        position: rho + Vector3::new(g.next(), g.next(), g.next()) * 0.05,
+        orientation: turn * rot,
+        twist: g.vec6(0.1),
+    };
+    let what = format!("seed {seed:#x}, {settings:?}");
+    let mut ctrl = Controller::new(m.clone(), settings, &obstacles).unwrap();
+    let jb = JointBarriers::of(&ctrl);
+    let input = |t: f64, q: JointVec<6>, qd: JointVec<6>, tau: JointVec<6>| StepInput {
+        time: t,
+        q,
+        qd,
+        external: ExternalEstimate::JointTorque(tau),
+        reference,
+    };
+    let consistent = g.next() < 0.0;
+    let (q2, qd2, tau2, first) = if consistent {
+        let cmd = ctrl.step(&input(0.0, q1, qd1, tau1));
+        let qdd = forward_dynamics(&m, &mut d, &q1, &qd1, &(cmd.tau + tau1)).expect("ABA");
+        let qd2 = qd1 + qdd * DT;
+        (q1 + qd2 * DT, qd2, tau1 + g.vec6(0.5), (q1, qd1, tau1, cmd))
+    } else {
+        let q0 = q1 + g.vec6(0.05);
+        let qd0 = qd1 + g.vec6(0.2);
+        let tau0 = g.vec6(1.0).component_mul(&scale);
+        let cmd = ctrl.step(&input(0.0, q0, qd0, tau0));
+        (q1, qd1, tau1, (q0, qd0, tau0, cmd))
+    };
+    let second = ctrl.step(&input(DT, q2, qd2, tau2));
+    let steps = [
+        (first.0, first.1, first.2, None, first.3),
+        (q2, qd2, tau2, Some(first.3.tau_without_gravity), second),
+    ];
+    let exact = matches!(
+        ctrl.settings().form,
+        DynamicsForm::Exact | DynamicsForm::Exact6
+    );
+    let delta = ctrl.settings().external_torque_error.values();
+    for (k, (q, qd, tau_hat, prev, cmd)) in steps.iter().enumerate() {
+        let what = format!("{what}, step {k}");
+        let rec = &cmd.record;
+        assert!(
+            !matches!(rec.status, StepStatus::Fault(_)),
+            "{what}: {:?}",
+            rec.status
+        );
+        seen.steps += 1;
+        let hc = assert_hard_rows(&ctrl, &mut d, q, prev.as_ref(), cmd, &what);
+        seen.disjoint += hc.disjoint;
+        seen.joint_rows_active += rec.joint_rows_active;
+        seen.torque_rows_active += rec.torque_rows_active;
+        seen.obstacle_rows_active += rec.row_active.iter().filter(|a| **a).count();
+        if rec.flags.contains(StepFlag::HardRelaxed) {
+            seen.hard_relaxed += 1;
+            continue;
+        }
+        let relaxed = rec.flags.contains(StepFlag::QpInfeasible);
+        if relaxed {
+            seen.relaxed += 1;
+            seen.relaxed_first_step += (k == 0) as usize;
+            seen.joint_limit_relaxed += rec.flags.contains(StepFlag::JointLimitRelaxed) as usize;
+            seen.obstacle_relaxed += rec.flags.contains(StepFlag::ObstacleRelaxed) as usize;
+        } else {
+            assert_eq!(rec.safety_relaxation, 0.0, "{what}");
+            seen.safety_checked += 1;
+            let any_obstacle = rec.row_active.iter().any(|a| *a);
+            seen.checked_with_rows_active += (rec.joint_rows_active > 0 || any_obstacle) as usize;
+        }
+        seen.clamped_without_hard_relaxed += rec.flags.contains(StepFlag::TorqueClamped) as usize;
+        // The safety rows along the true dynamics with an exact estimate (a relaxed step: to
+        // within its relaxation).
+        let arm = ArmStep::of(q, qd, cmd, tau_hat);
+        let r = assert_joint_barriers(&jb, &m, &mut d, &arm, &what);
+        seen.worst_joint_ratio = seen.worst_joint_ratio.max(r);
+        if exact {
+            seen.obstacle_checks += assert_obstacle_barriers(&ctrl, &mut d, &arm, rec, &what);
+        }
+        // With a declared error bound δ the position and obstacle rows are tightened by its
+        // worst case: they hold for a true external torque τ̂ − e at a random corner e of the
+        // box |e_j| ≤ δ_j (the velocity rows are not tightened, `barrier/joint.rs`).
+        if delta.iter().any(|x| *x > 0.0) {
+            let e =
+                JointVec::<6>::from_fn(|j, _| if g.next() < 0.0 { -delta[j] } else { delta[j] });
+            let truth = ArmStep {
+                tau_ext: tau_hat - e,
+                velocity: false,
+                ..arm
+            };
+            assert_joint_barriers(&jb, &m, &mut d, &truth, &format!("{what}, error {e:?}"));
+            if exact {
+                assert_obstacle_barriers(
+                    &ctrl,
+                    &mut d,
+                    &truth,
+                    rec,
+                    &format!("{what}, error {e:?}"),
+                );
+            }
+            seen.robust_checked += 1;
+        }
+    }
+}
+
+/// Every hard row holds on every step (`|τ_j| ≤ τ_max,j` and `|Δ(τ − G)_j| ≤ τ̇_max dt`
+/// measured from the commands), and on every step not flagged `qp_infeasible` or
+/// `hard_relaxed` every safety row holds along the arm's true dynamics: the joint barriers from
+/// `q̈` of the forward dynamics, the obstacle barriers (exact forms) by differences of `h`; on
+/// a step flagged `qp_infeasible` each safety row holds to within the reported relaxation.
+#[test]
+fn every_hard_row_and_every_feasible_safety_row_holds() {
+    let k_c = Controller::new(model(), Settings::default(), &[])
+        .unwrap()
+        .k_c();
+    let seen = std::cell::RefCell::new(Seen::default());
+    let mut runner = proptest::test_runner::TestRunner::new(Config {
+        cases: 1000,
+        rng_seed: RngSeed::Fixed(0x5afe_11a1),
+        failure_persistence: None,
+        ..Config::default()
+    });
+    runner
+        .run(&any::<u64>(), |seed| {
+            stacked_limits_case(seed, k_c, &mut seen.borrow_mut());
+            Ok(())
+        })
+        .unwrap();
+    let seen = seen.into_inner();
+    println!("{seen:#?}");
+    // Every kind of row was at work, and most steps were checked.
+    assert!(seen.joint_rows_active > 0 && seen.torque_rows_active > 0);
+    assert!(seen.obstacle_rows_active > 0 && seen.obstacle_checks > 0);
+    assert!(seen.relaxed > 0 && seen.robust_checked > 0);
+    assert!(seen.safety_checked * 4 > seen.steps, "{seen:?}");
+    assert!(
+        seen.checked_with_rows_active * 4 > seen.safety_checked,
+        "{seen:?}"
+    );
 }
