@@ -272,8 +272,8 @@ fn assert_joint_barriers(
     worst
 }
 
-/// `ḣ` of the sphere barrier (31) along the arm's true trajectory under the constant joint
-/// torque `tau` (command plus external), by central differences over `±δ` and `±δ/2` with RK4
+/// `ḣ` of the sphere barrier (31) along the true trajectory of the arm of `st` under its
+/// constant joint torque `τ + τ_ext`, by central differences over `±δ` and `±δ/2` with RK4
 /// (10 sub-steps) combined by Richardson extrapolation, as `tests/barrier_derivative.rs`.
 ///
 /// `δ = min(1e-4 s, 0.01 |s| / ‖v‖)`: the tool moves at most 1 % of its distance `|s|` to the
@@ -285,16 +285,15 @@ fn hdot_along_dynamics(
     d: &mut Data<6>,
     sphere: &Sphere,
     a_br: f64,
-    q: &JointVec<6>,
-    qd: &JointVec<6>,
-    tau: &JointVec<6>,
-    s: f64,
-    speed: f64,
+    st: &ArmStep,
 ) -> f64 {
-    let delta = 1e-4f64.min(0.01 * s.abs() / speed.max(1e-9));
+    let (rho, v) = tool_state(m, d, &st.q, &st.qd);
+    let s = (rho - Vector3::from(sphere.center)).norm() - sphere.safety_distance;
+    let delta = 1e-4f64.min(0.01 * s.abs() / v.norm().max(1e-9));
+    let tau = st.tau + st.tau_ext;
     let h_at = |dt: f64, d: &mut Data<6>| {
-        let (mut qa, mut va) = (*q, *qd);
-        rk4(m, d, &mut qa, &mut va, tau, dt, 10);
+        let (mut qa, mut va) = (st.q, st.qd);
+        rk4(m, d, &mut qa, &mut va, &tau, dt, 10);
         forward_kinematics_velocity(m, d, &qa, &va);
         let rho = d.o_t_ee.translation.vector;
         let v = d.tool_velocity.fixed_rows::<3>(0).into_owned();
@@ -354,8 +353,7 @@ fn assert_obstacle_barriers(
             continue;
         }
         let h = barrier_value(&sp, s.a_br, &rho, &v);
-        let tau = st.tau + st.tau_ext;
-        let hdot = hdot_along_dynamics(m, d, &sp, s.a_br, &st.q, &st.qd, &tau, margin, v.norm());
+        let hdot = hdot_along_dynamics(m, d, &sp, s.a_br, st);
         let slack = hdot + s.gamma * h.powi(s.z as i32);
         let (a, b) = (rec.a_cbf[i], rec.b_cbf[i]);
         let allowance = st.relaxation * a.norm() / dr.norm();
@@ -601,9 +599,8 @@ fn hard_rows_hold_when_the_obstacle_barrier_cannot() {
             let best: f64 = (0..6)
                 .map(|i| (gvec[i] * (prev[i] + r - ng[i])).max(gvec[i] * (prev[i] - r - ng[i])))
                 .sum();
-            let tau = st.cmd.tau + st.tau_ext;
-            let hdot =
-                hdot_along_dynamics(&m, d, &sp, s.a_br, &st.q, &st.qd, &tau, margin, v.norm());
+            let arm = ArmStep::of(&st.q, &st.qd, st.cmd, &st.tau_ext);
+            let hdot = hdot_along_dynamics(&m, d, &sp, s.a_br, &arm);
             let h = barrier_value(&sp, s.a_br, &rho, &v);
             let need = -s.gamma * h.powi(s.z as i32);
             // 1e-6 max(1, |ḣ|): the difference's tolerance (`assert_obstacle_barriers`).
