@@ -1,11 +1,27 @@
 //! The 1 ms step on the paper's 6-DoF Panda, exact form, one obstacle, and its stages.
-//! Groups: `step/panda6/{free,constrained}` (the whole `Controller::step`), then the stages of
-//! a constrained step: `stage/dynamics` (`compute_control_terms`), `stage/barrier`
-//! (`sphere_row`), `stage/qp` (1 row), `stage/variation` (ΔK, α, tank prediction).
+//! Groups: `step/panda6/{free,constrained}` (the whole `Controller::step`, default settings:
+//! every limit row built, none of them binding), `step/panda6/all_limits` (one obstacle and the
+//! position, velocity, torque and rate rows of every joint, with the obstacle and a joint's
+//! position row active; `tests/common`'s `all_limits_case`), `step/panda6/all_limits_rate`
+//! (the same with the estimate alternating by 20 N, so that the torque-rate rows bind and the
+//! safety rows are relaxed every other step), then the stages of a constrained step:
+//! `stage/dynamics` (`compute_control_terms`), `stage/barrier` (`sphere_row`), `stage/qp`
+//! (1 row), `stage/variation` (ΔK, α, tank prediction).
+//!
+//! Every case steps once before it is timed, so the torque-rate rows (which need a previous
+//! command) are in every timed step. With `SAFETEACH_BENCH_BATCHES=1` the same bodies are
+//! timed in short batches instead of by criterion (`safeteach-dynamics/benches/batches`).
 
 #![allow(missing_docs)] // criterion's macros generate undocumented items
 
-use criterion::{criterion_group, criterion_main, Criterion};
+#[path = "../../safeteach-dynamics/benches/batches/mod.rs"]
+mod batches;
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use batches::{batches_mode, run};
+use common::all_limits_case;
+use criterion::Criterion;
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach::barrier::sphere::sphere_row;
 use safeteach::barrier::BarrierState;
@@ -46,12 +62,16 @@ fn bench(c: &mut Criterion) {
     // A push toward the near obstacle, as F̂_ext, makes the constraint active.
     let push = ExternalEstimate::Wrench(Vec6::new(0.0, 60.0, 0.0, 0.0, 0.0, 0.0));
     let none = ExternalEstimate::Wrench(Vec6::zeros());
-    for (name, obstacle, external) in [("free", far, none), ("constrained", near, push)] {
+    // The free case moves at a tenth of the speed: at `qd` itself the impedance's rotational
+    // damping accelerates the light last joint by ~160 rad/s², beyond its velocity barrier's
+    // bound γ_v (v_max + q̇) ≈ 28 rad/s², whose row would then be active.
+    let cases = [("free", far, none, 0.1), ("constrained", near, push, 1.0)];
+    for (name, obstacle, external, speed) in cases {
         let mut ctrl = Controller::new(m.clone(), Settings::default(), &[obstacle]).unwrap();
         let input = StepInput {
             time: 0.0,
             q,
-            qd,
+            qd: qd * speed,
             external,
             reference,
         };
@@ -62,26 +82,50 @@ fn bench(c: &mut Criterion) {
             "{name}: {status:?}"
         );
         let mut t = 0.0;
-        c.bench_function(&format!("step/panda6/{name}"), |b| {
-            b.iter(|| {
-                t += 1e-3;
-                let mut inp = input;
-                inp.time = t;
-                black_box(ctrl.step(black_box(&inp)))
-            })
+        run(c, "step/panda6", name, || {
+            t += 1e-3;
+            let mut inp = input;
+            inp.time = t;
+            black_box(ctrl.step(black_box(&inp)))
         });
+    }
+    // Every limit row: the rows of the QP are 2 per joint for effort ∩ rate, the obstacle, 2
+    // per joint for position ∩ velocity; checked before timing.
+    for (name, alternate) in [("all_limits", false), ("all_limits_rate", true)] {
+        let (mut ctrl, steady, jump) = all_limits_case();
+        let (mut t, mut flip) = (0.0, false);
+        let mut next = |ctrl: &mut Controller<6>| {
+            t += 1e-3;
+            flip = alternate && !flip;
+            let mut inp = if flip { jump } else { steady };
+            inp.time = t;
+            ctrl.step(black_box(&inp))
+        };
+        for _ in 0..4 {
+            let r = next(&mut ctrl).record;
+            assert_eq!(r.qp.rows, 4 * 6 + 1, "{name}");
+            assert!(
+                r.max_torque_rate.is_finite() && r.row_active[0],
+                "{name}: {}",
+                r.flags
+            );
+            assert!(r.joint_rows_active > 0, "{name}: {}", r.flags);
+            if alternate {
+                assert!(r.flags.contains(StepFlag::TorqueLimitActive), "{name}");
+                assert!(r.max_torque_rate > 0.99 * Settings::default().torque_rate_limit);
+            }
+        }
+        run(c, "step/panda6", name, || black_box(next(&mut ctrl)));
     }
     // Stages of a constrained step.
     let mut d = Data::new(&m);
-    c.bench_function("stage/dynamics", |b| {
-        b.iter(|| {
-            black_box(compute_control_terms(
-                &m,
-                &mut d,
-                black_box(&q),
-                black_box(&qd),
-            ))
-        })
+    run(c, "stage", "dynamics", || {
+        black_box(compute_control_terms(
+            &m,
+            &mut d,
+            black_box(&q),
+            black_box(&qd),
+        ))
     });
     compute_control_terms(&m, &mut d, &q, &qd);
     let Obstacle::Sphere(sphere) = near;
@@ -94,28 +138,24 @@ fn bench(c: &mut Criterion) {
         &Vec6::zeros(),
         &Vec6::zeros(),
     );
-    c.bench_function("stage/barrier", |b| {
-        b.iter(|| {
-            black_box(sphere_row(
-                black_box(&sphere),
-                10.0,
-                1.0,
-                3,
-                DynamicsForm::Exact,
-                black_box(&st),
-            ))
-        })
+    run(c, "stage", "barrier", || {
+        black_box(sphere_row(
+            black_box(&sphere),
+            10.0,
+            1.0,
+            3,
+            DynamicsForm::Exact,
+            black_box(&st),
+        ))
     });
     let row = sphere_row(&sphere, 10.0, 1.0, 3, DynamicsForm::Exact, &st);
     let mut qp = QpWorkspace::<6, QP_CAPACITY>::new();
     let (a, bb) = ([row.a], [row.b]);
-    c.bench_function("stage/qp", |b| {
-        b.iter(|| {
-            black_box(
-                qp.solve_warm(black_box(&st.kd), black_box(&a), black_box(&bb))
-                    .u,
-            )
-        })
+    run(c, "stage", "qp", || {
+        black_box(
+            qp.solve_warm(black_box(&st.kd), black_box(&a), black_box(&bb))
+                .u,
+        )
     });
     let u = qp.solve(&st.kd, &a, &bb).u;
     let du = u - st.kd;
@@ -124,17 +164,20 @@ fn bench(c: &mut Criterion) {
     let dm = Mat6::from_diagonal(&Vec6::from(s.damping));
     let dxi = Vec6::new(0.0, -0.04, 0.0, 0.0, 0.0, 0.01);
     let tank = Tank::new(&s.tank);
-    c.bench_function("stage/variation", |b| {
-        b.iter(|| {
-            let (dk, _) = stiffness_variation(black_box(&du), black_box(&dxi), &k, true).unwrap();
-            let kp = k + dk;
-            let alpha = choose_alpha(&kp, &dm, &d.mxi, 5.0, dxi.norm(), 0.9);
-            let pd = dissipated_power(&d.tool_velocity, &dm);
-            let pk = stiffness_power(&dxi, &kp, &k, 1e-3);
-            black_box((alpha, tank.predict(pd, pk, 0.0, 1e-3)))
-        })
+    run(c, "stage", "variation", || {
+        let (dk, _) = stiffness_variation(black_box(&du), black_box(&dxi), &k, true).unwrap();
+        let kp = k + dk;
+        let alpha = choose_alpha(&kp, &dm, &d.mxi, 5.0, dxi.norm(), 0.9);
+        let pd = dissipated_power(&d.tool_velocity, &dm);
+        let pk = stiffness_power(&dxi, &kp, &k, 1e-3);
+        black_box((alpha, tank.predict(pd, pk, 0.0, 1e-3)))
     });
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    bench(&mut c);
+    if !batches_mode() {
+        c.final_summary();
+    }
+}

@@ -99,6 +99,54 @@ fn the_step_allocates_nothing() {
     }
 }
 
+/// The step benchmark's case with every limit row (`benches/step.rs`, `step/panda6/all_limits`
+/// and `all_limits_rate`; `common::all_limits_case`) allocates nothing: the steady input
+/// (obstacle and joint rows active, rate rows present) and the alternating one (rate rows
+/// binding, safety rows relaxed by the bisection of `qp/priority.rs` every other step).
+#[test]
+fn the_all_limits_step_allocates_nothing() {
+    let probe = measure(|| {
+        std::hint::black_box(vec![1u8; 8]);
+    });
+    assert_eq!(probe.count_total, 1, "counting allocator not installed");
+    for alternate in [false, true] {
+        let (mut ctrl, steady, jump) = all_limits_case();
+        let (mut binding, mut relaxed) = (0, 0);
+        for k in 1..=200 {
+            let mut inp = if alternate && k % 2 == 1 {
+                jump
+            } else {
+                steady
+            };
+            inp.time = k as f64 * 1e-3;
+            let mut cmd = None;
+            let info = measure(|| {
+                cmd = Some(ctrl.step(&inp));
+            });
+            assert_eq!(
+                info.count_total, 0,
+                "alternate {alternate}: step {k} allocated"
+            );
+            let r = cmd.unwrap().record;
+            // 2 rows per joint for effort ∩ rate, the egg, 2 per joint for position ∩ velocity.
+            assert_eq!(r.qp.rows, 4 * 6 + 1);
+            assert!(
+                r.row_active[0] && r.joint_rows_active > 0,
+                "step {k}: {}",
+                r.flags
+            );
+            binding += r.flags.contains(StepFlag::TorqueLimitActive) as usize;
+            relaxed += r.flags.contains(StepFlag::QpInfeasible) as usize;
+        }
+        if alternate {
+            assert!(
+                binding == 200 && relaxed > 0,
+                "{binding} binding, {relaxed} relaxed"
+            );
+        }
+    }
+}
+
 fn poison(kind: u8) -> f64 {
     match kind % 5 {
         0 => f64::NAN,

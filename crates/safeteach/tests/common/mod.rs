@@ -149,3 +149,40 @@ impl Gen {
         Vec6::from_fn(|_, _| self.next() * scale)
     }
 }
+
+/// The step with every limit row of the default settings at work (the `step/panda6/all_limits`
+/// benchmarks and the allocation test): panda6, exact form, one egg 2 cm beyond the safety
+/// distance from the tool with a 60 N push toward it (the obstacle row active), joint 4
+/// 0.05 rad below its upper limit moving toward it at 0.5 rad/s (its position row active), and
+/// a previous command, so that the rows of every joint are effort ∩ torque rate. Returns the
+/// controller after that first step and two inputs: `steady`, the same state again (the rate
+/// rows present, not binding), and `jump`, the push grown by 20 N within the step, which the
+/// rate limit cannot follow (the rate rows binding).
+pub fn all_limits_case() -> (Controller<6>, StepInput<6>, StepInput<6>) {
+    let m = model();
+    let mut q = q0();
+    q[3] = m.limits().upper[3] - 0.05;
+    let (p, r) = tool_pose(&m, &q);
+    let egg = Obstacle::Sphere(Sphere {
+        center: (p + Vector3::new(0.0, 0.07, 0.0)).into(),
+        safety_distance: 0.05,
+    });
+    let mut ctrl = Controller::new(m, Settings::default(), &[egg]).expect("controller");
+    let steady = StepInput {
+        time: 0.0,
+        q,
+        qd: JointVec::<6>::new(0.1, -0.2, 0.15, 0.5, -0.1, 0.2),
+        external: ExternalEstimate::Wrench(Vec6::new(0.0, 60.0, 0.0, 0.0, 0.0, 0.0)),
+        reference: Reference {
+            position: p,
+            orientation: r,
+            twist: Vec6::zeros(),
+        },
+    };
+    let jump = StepInput {
+        external: ExternalEstimate::Wrench(Vec6::new(0.0, 80.0, 0.0, 0.0, 0.0, 0.0)),
+        ..steady
+    };
+    ctrl.step(&steady);
+    (ctrl, steady, jump)
+}
