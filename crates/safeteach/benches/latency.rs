@@ -21,7 +21,7 @@
 mod common;
 
 use allocation_counter::measure;
-use common::{egg, hold_start, model, q0, rk4, tool_pose};
+use common::{egg, hold_start, model, operator_torque, q0, rk4, tool_pose};
 use nalgebra::Vector3;
 use safeteach::*;
 use safeteach_dynamics::*;
@@ -116,12 +116,7 @@ fn main() {
     let wall = Instant::now();
     for k in 0..steps {
         let t = k as f64 * DT;
-        forward_kinematics_velocity(&m, &mut d, &q, &qd);
-        tool_jacobian(&m, &mut d);
-        let rho = d.o_t_ee.translation.vector;
-        let v = (d.jacobian * qd).fixed_rows::<3>(0).into_owned();
-        let f = hand(t, &rho, &v, &target);
-        let tau_ext = d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0));
+        let tau_ext = operator_torque(&m, &mut d, &q, &qd, |rho, v| hand(t, rho, v, &target));
         let input = StepInput {
             time: t,
             q,

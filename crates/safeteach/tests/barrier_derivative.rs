@@ -11,19 +11,6 @@ use safeteach::barrier::BarrierState;
 use safeteach::*;
 use safeteach_dynamics::*;
 
-fn tool_state(
-    m: &Model<6>,
-    d: &mut Data<6>,
-    q: &JointVec<6>,
-    qd: &JointVec<6>,
-) -> (Vector3<f64>, Vector3<f64>) {
-    forward_kinematics_velocity(m, d, q, qd);
-    (
-        d.o_t_ee.translation.vector,
-        Vector3::new(d.tool_velocity[0], d.tool_velocity[1], d.tool_velocity[2]),
-    )
-}
-
 #[test]
 fn hdot_prediction_matches_the_trajectory() {
     let m = model();

@@ -304,20 +304,6 @@ fn hdot_along_dynamics(
     (4.0 * f2 - f1) / 3.0
 }
 
-/// Tool position and linear velocity at `(q, q̇)` (dynamics crate).
-fn tool_state(
-    m: &Model<6>,
-    d: &mut Data<6>,
-    q: &JointVec<6>,
-    qd: &JointVec<6>,
-) -> (Vector3<f64>, Vector3<f64>) {
-    forward_kinematics_velocity(m, d, q, qd);
-    (
-        d.o_t_ee.translation.vector,
-        d.tool_velocity.fixed_rows::<3>(0).into_owned(),
-    )
-}
-
 fn sphere_of(o: &Obstacle) -> Sphere {
     match o {
         Obstacle::Sphere(s) => *s,
@@ -369,6 +355,24 @@ fn assert_obstacle_barriers(
     checked
 }
 
+/// What every step of a test of the hard rows checks: the hard rows (the largest rate and
+/// effort ratio so far kept in `worst`), never relaxed. Returns the step's name for messages.
+fn check_hard_step(
+    ctrl: &Controller<6>,
+    d: &mut Data<6>,
+    st: &Step<'_>,
+    worst: &mut HardCheck,
+) -> String {
+    let what = format!("step {}", st.k);
+    let hc = assert_hard_rows(ctrl, d, &st.q, st.prev.as_ref(), st.cmd, &what);
+    worst.max_rate = worst.max_rate.max(hc.max_rate);
+    worst.max_effort_ratio = worst.max_effort_ratio.max(hc.max_effort_ratio);
+    let rec = &st.cmd.record;
+    assert!(!rec.flags.contains(StepFlag::HardRelaxed), "{what}");
+    assert_eq!(rec.hard_relaxation, 0.0, "{what}");
+    what
+}
+
 /// A Cartesian reference at the tool pose of `q`.
 fn reference_at(q: &JointVec<6>) -> Reference {
     let (p, r) = tool_pose(&model(), q);
@@ -408,12 +412,7 @@ fn run(
     let mut d = Data::new(&m);
     for k in 0..steps {
         let t = k as f64 * DT;
-        forward_kinematics_velocity(&m, &mut d, &q, &qd);
-        tool_jacobian(&m, &mut d);
-        let rho = d.o_t_ee.translation.vector;
-        let v = (d.jacobian * qd).fixed_rows::<3>(0).into_owned();
-        let f = push(t, &rho, &v);
-        let tau_ext = d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0));
+        let tau_ext = operator_torque(&m, &mut d, &q, &qd, |rho, v| push(t, rho, v));
         let cmd = ctrl.step(&StepInput {
             time: t,
             q,
@@ -495,13 +494,8 @@ fn hard_rows_hold_when_the_joint_barrier_cannot() {
         reference_at(&q),
         &no_push,
         &mut |ctrl, d, st| {
-            let what = format!("step {}", st.k);
-            let hc = assert_hard_rows(ctrl, d, &st.q, st.prev.as_ref(), st.cmd, &what);
-            worst.max_rate = worst.max_rate.max(hc.max_rate);
-            worst.max_effort_ratio = worst.max_effort_ratio.max(hc.max_effort_ratio);
+            let what = check_hard_step(ctrl, d, &st, &mut worst);
             let rec = &st.cmd.record;
-            assert!(!rec.flags.contains(StepFlag::HardRelaxed), "{what}");
-            assert_eq!(rec.hard_relaxation, 0.0, "{what}");
             steps += 1;
             let Some(prev) = st.prev else { return };
             // The smallest q̈₃ that any τ_ng in the rate box [prev − r, prev + r] gives,
@@ -569,12 +563,8 @@ fn hard_rows_hold_when_the_obstacle_barrier_cannot() {
         hold_start(),
         &push,
         &mut |ctrl, d, st| {
-            let what = format!("step {}", st.k);
-            let hc = assert_hard_rows(ctrl, d, &st.q, st.prev.as_ref(), st.cmd, &what);
-            worst.max_rate = worst.max_rate.max(hc.max_rate);
-            worst.max_effort_ratio = worst.max_effort_ratio.max(hc.max_effort_ratio);
+            let what = check_hard_step(ctrl, d, &st, &mut worst);
             let rec = &st.cmd.record;
-            assert!(!rec.flags.contains(StepFlag::HardRelaxed), "{what}");
             steps += 1;
             if rec.flags.contains(StepFlag::QpInfeasible) {
                 relaxed += 1;

@@ -102,12 +102,7 @@ pub fn closed_loop(
     let dt = ctrl.settings().dt;
     for k in 0..steps {
         let t = k as f64 * dt;
-        forward_kinematics_velocity(&m, &mut d, &q, &qd);
-        tool_jacobian(&m, &mut d);
-        let rho = d.o_t_ee.translation.vector;
-        let v = (d.jacobian * qd).fixed_rows::<3>(0).into_owned();
-        let f = push(t, &rho, &v);
-        let tau_ext = d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0));
+        let tau_ext = operator_torque(&m, &mut d, &q, &qd, |rho, v| push(t, rho, v));
         let mut input = StepInput {
             time: t,
             q,
@@ -125,6 +120,35 @@ pub fn closed_loop(
         );
     }
     (q, qd)
+}
+
+/// Tool position and linear velocity at `(q, q̇)` (m, m/s).
+pub fn tool_state(
+    m: &Model<6>,
+    d: &mut Data<6>,
+    q: &JointVec<6>,
+    qd: &JointVec<6>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    forward_kinematics_velocity(m, d, q, qd);
+    (
+        d.o_t_ee.translation.vector,
+        d.tool_velocity.fixed_rows::<3>(0).into_owned(),
+    )
+}
+
+/// The joint torque `Jᵀ [f; 0]` of an operator's force `f = push(ρ, v)` (N) on the tool of the
+/// arm at `(q, q̇)`, `ρ` and `v` the tool's position and linear velocity.
+pub fn operator_torque(
+    m: &Model<6>,
+    d: &mut Data<6>,
+    q: &JointVec<6>,
+    qd: &JointVec<6>,
+    push: impl FnOnce(&Vector3<f64>, &Vector3<f64>) -> Vector3<f64>,
+) -> JointVec<6> {
+    let (rho, v) = tool_state(m, d, q, qd);
+    tool_jacobian(m, d);
+    let f = push(&rho, &v);
+    d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0))
 }
 
 /// The centre of an obstacle (m).
