@@ -461,7 +461,7 @@ fn settings_with(limits: bool, rate: f64) -> Settings {
 // ---------------------------------------------------------------------------------------------
 // 1. Hard rows.
 
-/// Joint 4 (index 3) 2 cm below its upper limit, held at rest by the previous command, then
+/// Joint 4 (index 3) 0.02 rad below its upper limit, held at rest by the previous command, then
 /// moving toward the limit at 2 rad/s (an impact), with a torque rate of 5 Nm/s (5 mNm per
 /// step): no torque within the rate box can brake it as the barrier asks (shown below from the
 /// model's `M⁻¹` alone), so the safety rows are relaxed, the step says so, and the torque rate
