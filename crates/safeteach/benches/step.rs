@@ -109,7 +109,9 @@ fn bench(c: &mut Criterion) {
                 "{name}: {}",
                 r.flags
             );
-            assert!(r.joint_rows_active > 0, "{name}: {}", r.flags);
+            // A joint row at work: active, or violated by a relaxed command.
+            let joint = r.joint_rows_active > 0 || r.flags.contains(StepFlag::JointLimitRelaxed);
+            assert!(joint, "{name}: {}", r.flags);
             if alternate {
                 assert!(r.flags.contains(StepFlag::TorqueLimitActive), "{name}");
                 assert!(r.max_torque_rate > 0.99 * Settings::default().torque_rate_limit);

@@ -15,6 +15,7 @@ use common::*;
 use nalgebra::{UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
+use safeteach::barrier::joint::JointLimitModel;
 use safeteach::barrier::sphere::barrier_value;
 use safeteach::*;
 use safeteach_dynamics::*;
@@ -196,6 +197,9 @@ struct ArmStep {
     tau: JointVec<6>,
     tau_ext: JointVec<6>,
     relaxation: f64,
+    /// Whether the relaxation is the second projection's (the limits, in `y = L⁻¹Δτ`, `M = LLᵀ`:
+    /// the QP had every row) rather than the paper's projection over the obstacle rows.
+    limits_projection: bool,
     /// `‖u‖₁ + ‖k^d‖₁` of the step's QP (N, Nm), the scale its tolerances are relative to.
     qp_scale: f64,
     /// Whether to check the velocity barriers (they carry no robust margin, so they are not
@@ -211,6 +215,7 @@ impl ArmStep {
             tau: cmd.tau,
             tau_ext: *tau_ext,
             relaxation: cmd.record.safety_relaxation,
+            limits_projection: cmd.record.qp.rows > cmd.record.obstacles,
             qp_scale: cmd.record.u.abs().sum() + cmd.record.kd.abs().sum(),
             velocity: true,
         }
@@ -218,9 +223,10 @@ impl ArmStep {
 }
 
 /// Asserts every joint barrier (`ḣ + γ h ≥ 0`) for the arm of `st`: `q̈` from the model's
-/// forward dynamics (ABA) under `τ + τ_ext`. A relaxed step may miss a row by `t_S ‖a‖`, the
-/// row `a = (M⁻¹Jᵀ)_j` of `q̈_j` in `u` (`qp/priority.rs`): in `q̈` units that is
-/// `t_S ‖(M⁻¹Jᵀ)_j‖`. Returns the largest ratio of a violation (beyond that allowance) to its
+/// forward dynamics (ABA) under `τ + τ_ext`. A step relaxed in the limits' projection may miss a
+/// row by `t_S ‖a‖` (`qp/priority.rs`), `a = L⁻¹ e_j` the row of `Δq̈_j = (L⁻ᵀ y)_j` in `y`: in
+/// `q̈` units `t_S √((M⁻¹)_jj)`; a relaxation of the paper's projection leaves the joint rows
+/// exact (they are not in it, and the limits' projection runs when `u_A` misses one). Returns the largest ratio of a violation (beyond that allowance) to its
 /// tolerance (≤ 1 when all hold; negative when all hold with slack).
 ///
 /// Tolerance: the QP holds a row (and the hard rows, which the last clamp then enforces
@@ -239,7 +245,6 @@ fn assert_joint_barriers(
 ) -> f64 {
     let (q, qd) = (&st.q, &st.qd);
     let (minv, cqd, g) = joint_dynamics(m, d, q, qd);
-    let b = minv * d.jacobian.transpose();
     let qp_data = JointVec::<6>::from_fn(|i, _| d.jacobian.column(i).norm() * st.qp_scale);
     let qdd = forward_dynamics(m, d, q, qd, &(st.tau + st.tau_ext)).expect("ABA");
     let terms = st.tau.abs() + st.tau_ext.abs() + cqd.abs() + g.abs() + qp_data;
@@ -249,7 +254,11 @@ fn assert_joint_barriers(
         let lin = (0..6).map(|i| minv[(j, i)].abs() * terms[i]).sum::<f64>();
         let scale = lin + (jb.gp + jb.gv) * (jb.vmax[j] + qd[j].abs()) + qd[j].abs() / jb.tr[j];
         let tol = 1e-9 * scale.max(1.0);
-        let allowance = st.relaxation * b.row(j).norm();
+        let allowance = if st.limits_projection {
+            st.relaxation * minv[(j, j)].sqrt()
+        } else {
+            0.0
+        };
         let n = if st.velocity { 4 } else { 2 };
         for (k, slack) in s.iter().take(n).enumerate() {
             let name = [
@@ -312,8 +321,10 @@ fn sphere_of(o: &Obstacle) -> Sphere {
 
 /// Asserts the barrier condition `ḣ + γ h^Z ≥ 0` of every obstacle for the arm of `st` along
 /// its true dynamics (exact forms only: the paper and kinematic forms approximate `v̇` by
-/// design); a relaxed step may miss it by `t_S ‖a‖ / ‖Δρ‖` (the row `a u ≤ b` is (41)
-/// multiplied by `‖Δρ‖`; `a` from the record, for its norm only). Skips an obstacle whose
+/// design); a relaxed step may miss it by `t_S ‖a‖ / ‖Δρ‖` (the row is (41) multiplied by
+/// `‖Δρ‖`), `a` the row in the relaxed projection's variable: in the paper's projection the
+/// force part of `A_CBF` (all of it in exact6; from the record, for its norm only), in the
+/// limits' projection `−L⁻¹ J_linᵀ Δρ`, `‖a‖ = √(Δρᵀ J_lin M⁻¹ J_linᵀ Δρ)`. Skips an obstacle whose
 /// surface is within 1 mm of the tool (where `h` has the square root's singularity,
 /// unresolvable by differences). Returns how many obstacles were checked.
 ///
@@ -342,7 +353,16 @@ fn assert_obstacle_barriers(
         let hdot = hdot_along_dynamics(m, d, &sp, s.a_br, st);
         let slack = hdot + s.gamma * h.powi(s.z as i32);
         let (a, b) = (rec.a_cbf[i], rec.b_cbf[i]);
-        let allowance = st.relaxation * a.norm() / dr.norm();
+        let row_norm = if st.limits_projection {
+            let (minv, _, _) = joint_dynamics(m, d, &st.q, &st.qd);
+            let x = d.jacobian.fixed_rows::<3>(0).tr_mul(&dr);
+            x.dot(&(minv * x)).sqrt()
+        } else if s.form == DynamicsForm::Exact6 {
+            a.norm()
+        } else {
+            a.fixed_rows::<3>(0).norm()
+        };
+        let allowance = st.relaxation * row_norm / dr.norm();
         let qp_tol = 1e-9 * (b.abs() + a.norm() * rec.u.norm()) / dr.norm();
         let tol = 1e-6 * hdot.abs().max(1.0) + qp_tol;
         assert!(
@@ -462,13 +482,13 @@ fn settings_with(limits: bool, rate: f64) -> Settings {
 // 1. Hard rows.
 
 /// Joint 4 (index 3) 0.02 rad below its upper limit, held at rest by the previous command, then
-/// moving toward the limit at 2 rad/s (an impact), with a torque rate of 5 Nm/s (5 mNm per
-/// step): no torque within the rate box can brake it as the barrier asks (shown below from the
-/// model's `M⁻¹` alone), so the safety rows are relaxed, the step says so, and the torque rate
-/// and effort still hold on every step.
+/// moving toward the limit at 2 rad/s (an impact), with Franka's torque rate of 1000 Nm/s
+/// (1 Nm per step): no torque within the rate box can brake it as the barrier asks (shown below
+/// from the model's `M⁻¹` alone), so the safety rows are relaxed, the step says so, and the
+/// torque rate and effort still hold on every step.
 #[test]
 fn hard_rows_hold_when_the_joint_barrier_cannot() {
-    let rate = 5.0;
+    let rate = 1000.0;
     let mut ctrl = Controller::new(model(), settings_with(true, rate), &[]).unwrap();
     let jb = JointBarriers::of(&ctrl);
     let m = model();
@@ -859,9 +879,16 @@ fn random_state(g: &mut Gen, lim: &JointLimits<6>) -> (JointVec<6>, JointVec<6>)
     (q, qd)
 }
 
+/// The largest `γ_p` the controller accepts with `settings`: `23/(27 t_r)` for the longest ramp
+/// time `t_r` (`docs/math.md`, "Reachability under the rate limit").
+fn position_gamma_bound(settings: &Settings) -> f64 {
+    let lim = JointLimitModel::new(&model(), &settings.limits, settings.torque_rate_limit);
+    23.0 / 27.0 / lim.ramp_time.max()
+}
+
 /// Random settings of every limit row: the braking share, the deceleration (derived, one value,
-/// or one per joint), both γ, the position margin, the torque rate (10 to 5000 Nm/s), the
-/// dynamics form and the external-torque error bound.
+/// or one per joint), both γ (`γ_p` up to its bound), the position margin, the torque rate (10
+/// to 5000 Nm/s), the dynamics form and the external-torque error bound.
 fn random_settings(g: &mut Gen, k_c: f64) -> Settings {
     let pick = g.next();
     let joint_deceleration = if pick < -0.33 {
@@ -884,7 +911,7 @@ fn random_settings(g: &mut Gen, k_c: f64) -> Settings {
     } else {
         uniform(g, 0.0, 0.5)
     };
-    Settings {
+    let mut s = Settings {
         form,
         k_c: Some(k_c),
         torque_rate_limit: 10f64.powf(uniform(g, 1.0, 3.7)),
@@ -893,12 +920,14 @@ fn random_settings(g: &mut Gen, k_c: f64) -> Settings {
             enabled: true,
             braking_torque_share: uniform(g, 0.1, 1.0),
             joint_deceleration,
-            position_gamma: uniform(g, 1.0, 50.0),
+            position_gamma: 1.0,
             velocity_gamma: uniform(g, 1.0, 50.0),
             position_margin,
         },
         ..Settings::default()
-    }
+    };
+    s.limits.position_gamma = uniform(g, 0.05, 1.0) * position_gamma_bound(&s);
+    s
 }
 
 /// What the property test saw over all cases (to show that every kind of row was exercised).
@@ -1081,7 +1110,10 @@ fn every_hard_row_and_every_feasible_safety_row_holds() {
     assert!(seen.joint_rows_active > 0 && seen.torque_rows_active > 0);
     assert!(seen.obstacle_rows_active > 0 && seen.obstacle_checks > 0);
     assert!(seen.relaxed > 0 && seen.robust_checked > 0);
-    assert!(seen.safety_checked * 4 > seen.steps, "{seen:?}");
+    // Coverage, not correctness: the random states include many outside the safe set (moving
+    // toward a limit faster than its braking allows), whose steps are relaxed; at least a fifth
+    // of the steps must still be checked unrelaxed.
+    assert!(seen.safety_checked * 5 > seen.steps, "{seen:?}");
     assert!(
         seen.checked_with_rows_active * 4 > seen.safety_checked,
         "{seen:?}"

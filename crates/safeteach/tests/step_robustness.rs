@@ -130,11 +130,9 @@ fn the_all_limits_step_allocates_nothing() {
             let r = cmd.unwrap().record;
             // 2 rows per joint for effort ∩ rate, the egg, 2 per joint for position ∩ velocity.
             assert_eq!(r.qp.rows, 4 * 6 + 1);
-            assert!(
-                r.row_active[0] && r.joint_rows_active > 0,
-                "step {k}: {}",
-                r.flags
-            );
+            // The egg's row and a joint row at work: active, or violated by a relaxed command.
+            let joint = r.joint_rows_active > 0 || r.flags.contains(StepFlag::JointLimitRelaxed);
+            assert!(r.row_active[0] && joint, "step {k}: {}", r.flags);
             binding += r.flags.contains(StepFlag::TorqueLimitActive) as usize;
             relaxed += r.flags.contains(StepFlag::QpInfeasible) as usize;
         }
