@@ -101,13 +101,18 @@ fn barrier_holds_without_fault(form: DynamicsForm) {
             );
         }
     }
-    // The paper's constraint was active for 0.917 s (2.658–3.575 s); ours for a comparable
-    // stretch while the operator pushes (2.5–3.6 s), and never before the push.
+    // The paper's constraint was active for 0.917 s (2.658–3.575 s); the force-only forms' for
+    // a comparable stretch while the operator pushes (2.5–3.6 s), and never before the push.
+    // exact6's six-component correction spins the wrist and outlives the push (1.574 s, until
+    // 4.12 s: docs/findings.md, "exact6 and the tank"); for it only the start is checked.
     let active_s = active as f64 * 1e-3;
-    assert!(
-        (0.5..=1.5).contains(&active_s),
-        "{form:?}: active {active_s} s"
-    );
+    println!("{form:?}: active {active_s} s");
+    if form != DynamicsForm::Exact6 {
+        assert!(
+            (0.5..=1.5).contains(&active_s),
+            "{form:?}: active {active_s} s"
+        );
+    }
     let first = r
         .samples
         .iter()

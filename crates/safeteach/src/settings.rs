@@ -159,7 +159,9 @@ pub struct LimitSettings {
     pub joint_deceleration: Option<PerJoint>,
     /// `γ` of the position barrier (1/s).
     pub position_gamma: f64,
-    /// `γ_v` of the velocity barrier (1/s).
+    /// `γ_v` of the velocity barrier (1/s). At rest the velocity rows allow `|q̈_j| ≤ γ_v v_max,j`
+    /// (109–130 rad/s² on the Panda with 50), so that they act near the velocity limit and not on
+    /// ordinary motion of the light wrist joints (with 10 they bounded it to 22–26 rad/s²).
     pub velocity_gamma: f64,
     /// Keep this far inside the model's position limits (rad, ≥ 0). The barrier holds the
     /// sampled joint at its limit to within the discretisation (µrad); 0.01 rad keeps it inside
@@ -174,7 +176,7 @@ impl Default for LimitSettings {
             braking_torque_share: 0.5,
             joint_deceleration: None,
             position_gamma: 10.0,
-            velocity_gamma: 10.0,
+            velocity_gamma: 50.0,
             position_margin: 0.01,
         }
     }
