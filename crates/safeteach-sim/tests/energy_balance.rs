@@ -227,7 +227,7 @@ fn storage_obeys_the_port_balance_when_the_limits_correct_the_command() {
         b.unbooked_residual
     );
     // A tank that left the limits' power out fails the same check (`residual ≤ ε`): measured
-    // 0.34 J against ε = 0.23 J and a residual of 0.026 J with the booking.
+    // 0.50 J against ε = 0.26 J and a residual of 0.030 J with the booking.
     assert!(
         b.unbooked_residual > b.eps,
         "a tank without the limits' booking went unnoticed ({} J, ε = {} J)",

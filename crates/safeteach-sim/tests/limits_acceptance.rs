@@ -126,10 +126,10 @@ fn an_abrupt_strong_push_keeps_every_limit() {
 
 /// A stiffer, stronger and faster hand: 120 N through a 1500 N/m spring, rising within 1 ms.
 /// BUG (open, docs/findings.md "Force steps faster than the torque rate"): the tool ends
-/// 2.29 mm inside D_s at t = 2.558 s: no command within 1000 Nm/s can build the counter-torque
+/// 1.84 mm inside D_s at t = 2.557 s: no command within 1000 Nm/s can build the counter-torque
 /// of such a step in time, and the barrier (31) has no margin for a force it cannot foresee.
 #[test]
-#[ignore = "open: a 120 N force step within 1 ms ends 2.29 mm inside D_s"]
+#[ignore = "open: a 120 N force step within 1 ms ends 1.84 mm inside D_s"]
 fn a_stiff_abrupt_hand_keeps_every_limit() {
     let (sc, r) = variant(
         &[
@@ -210,7 +210,7 @@ fn a_reference_beyond_reach_keeps_every_limit() {
 /// BUG (open, docs/findings.md "Saturation at the stretched-arm singularity"): the same run is
 /// not passive: at the singularity, with the operator pushing, the torque rows clip the command
 /// and the clipped torque does positive work on the arm (`q̇ᵀΔτ > 0`) while the tank is full and
-/// credits nothing; 290 `tank_limit` steps from t = 2.769 s.
+/// credits nothing; 292 `tank_limit` steps from t = 2.764 s.
 #[test]
 #[ignore = "open: torque saturation at the stretched-arm singularity drains the tank"]
 fn a_reference_beyond_reach_stays_passive() {
@@ -239,8 +239,8 @@ fn an_estimate_error_inside_the_declared_bound_keeps_every_limit() {
 
 /// BUG (open, docs/findings.md "The robust margin and the tank"): the same run is not passive:
 /// the tightened rows correct the command from the start and push the arm away against the
-/// operator, and the 5 J tank runs dry at t = 2.691 s (863 `tank_limit` steps). Without the
-/// declared bound the run is passive (min tank 0.31 J).
+/// operator, and the 5 J tank runs dry at t = 2.679 s (896 `tank_limit` steps). Without the
+/// declared bound the run is passive (min tank 0.28 J).
 #[test]
 #[ignore = "open: the robust margin's corrections drain the 5 J tank"]
 fn an_estimate_error_inside_the_declared_bound_stays_passive() {

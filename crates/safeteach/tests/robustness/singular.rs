@@ -194,6 +194,7 @@ fn closed_loop_into_the_stretched_arm_singularity_keeps_the_filter_and_comes_bac
     );
     let last = last.unwrap();
     let err = (last.rho - p0).norm();
+    println!("tool {err:e} m from the start at the end");
     assert!(err < 0.01, "tool {err} m from the start at the end");
 }
 
