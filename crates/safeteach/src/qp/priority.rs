@@ -83,10 +83,6 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
             return out;
         }
         let status = self.solve_warm(k, a, b).status;
-        if status != QpStatus::Infeasible {
-            out.status = status;
-            return out;
-        }
         let mut norm = [1.0; MAX];
         for (n, row) in norm.iter_mut().zip(a) {
             let r = row.norm();
@@ -96,6 +92,20 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
         }
         let mut rb = [0.0; MAX];
         rb[..m].copy_from_slice(b);
+        // A `Solved` whose inactive rows do not all hold to the solver's own tolerance (a
+        // dependent row skipped as noise at an ill-conditioned vertex) is not taken: the levels
+        // are then relaxed like an infeasible problem, whose bisection checks every row.
+        match status {
+            QpStatus::Solved if self.rows_hold(k, a, &rb, &norm, m) => {
+                out.status = status;
+                return out;
+            }
+            QpStatus::Solved | QpStatus::Infeasible => {}
+            _ => {
+                out.status = status;
+                return out;
+            }
+        }
         // Level 1: the hard rows alone.
         match self.relaxation(k, a, &mut rb, &norm, 0, n_hard, &mut out.solves) {
             Ok(t) => out.hard_relaxation = t,
@@ -135,9 +145,10 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
             return Ok(0.0);
         }
         *solves += 1;
-        match self.solve(k, &a[..hi], &rb[..hi]).status {
-            QpStatus::Solved => return Ok(0.0),
-            QpStatus::Infeasible => {}
+        let first = self.solve(k, &a[..hi], &rb[..hi]).status;
+        match first {
+            QpStatus::Solved if self.rows_hold(k, a, rb, norm, hi) => return Ok(0.0),
+            QpStatus::Solved | QpStatus::Infeasible => {}
             s => return Err(s),
         }
         // Upper bracket: the largest normalised violation at the projection onto the rows
