@@ -68,11 +68,11 @@ fn egg_with_check_passes_and_writes_every_output() {
     assert!(stdout.contains("report.html"), "{stdout}");
     assert!(stdout.contains("wall time"), "{stdout}");
 
-    // log.csv: the documented header, 6000 rows of 103 fields.
+    // log.csv: the documented header, 6000 rows of 105 fields.
     let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
     let mut lines = log.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header.len(), 103);
+    assert_eq!(header.len(), 105);
     assert_eq!(
         header,
         documented_columns(),
@@ -81,7 +81,7 @@ fn egg_with_check_passes_and_writes_every_output() {
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 6000);
     for (k, r) in rows.iter().enumerate() {
-        assert_eq!(r.split(',').count(), 103, "row {k}: {r}");
+        assert_eq!(r.split(',').count(), 105, "row {k}: {r}");
     }
     let last: Vec<&str> = rows[5999].split(',').collect();
     assert!((last[0].parse::<f64>().unwrap() - 5.999).abs() < 1e-9);

@@ -38,6 +38,8 @@ pub fn log_columns(obstacles: usize) -> Vec<String> {
         "tank_energy",
         "p_d",
         "p_k",
+        "p_u",
+        "p_limits",
         "alpha",
         "lyapunov_v",
         "lyapunov_h",
@@ -125,6 +127,8 @@ fn write_log<W: Write>(w: &mut W, sim: &Simulation) -> std::io::Result<()> {
                 r.tank_energy,
                 r.p_d,
                 r.p_k,
+                r.p_u,
+                r.p_limits,
                 r.alpha,
                 r.lyapunov_v,
                 r.lyapunov_h,
@@ -155,22 +159,22 @@ mod tests {
     #[test]
     fn header_has_the_documented_columns() {
         let c = log_columns(1);
-        assert_eq!(c.len(), 103);
+        assert_eq!(c.len(), 105);
         let expected = "t,q1,q2,q3,q4,q5,q6,qd1,qd2,qd3,qd4,qd5,qd6,tau1,tau2,tau3,tau4,tau5,tau6,\
             tau_un1,tau_un2,tau_un3,tau_un4,tau_un5,tau_un6,tau_nom1,tau_nom2,tau_nom3,tau_nom4,\
             tau_nom5,tau_nom6,rho_x,rho_y,rho_z,rho_un_x,rho_un_y,rho_un_z,v_x,v_y,v_z,dist,h,b_cbf,\
             a_cbf1,a_cbf2,a_cbf3,a_cbf4,a_cbf5,a_cbf6,kd1,kd2,kd3,kd4,kd5,kd6,u1,u2,u3,u4,u5,u6,\
             du1,du2,du3,du4,du5,du6,k1,k2,k3,k4,k5,k6,d1,d2,d3,d4,d5,d6,stiffness_share,\
-            tank_energy,p_d,p_k,alpha,lyapunov_v,lyapunov_h,fext1,fext2,fext3,fext4,fext5,fext6,\
+            tank_energy,p_d,p_k,p_u,p_limits,alpha,lyapunov_v,lyapunov_h,fext1,fext2,fext3,fext4,fext5,fext6,\
             fext_hat1,fext_hat2,fext_hat3,fext_hat4,fext_hat5,fext_hat6,active,status,flags,\
             qp_time_ns,step_time_ns";
         assert_eq!(c.join(","), expected);
         let c2 = log_columns(2);
-        assert_eq!(c2.len(), 103 + 9);
+        assert_eq!(c2.len(), 105 + 9);
         assert_eq!(&c2[40..43], ["dist_0", "h_0", "b_cbf_0"]);
         assert_eq!(c2[48], "a_cbf6_0");
         assert_eq!(&c2[49..52], ["dist_1", "h_1", "b_cbf_1"]);
-        assert_eq!(log_columns(0).len(), 103 - 9);
+        assert_eq!(log_columns(0).len(), 105 - 9);
     }
 
     #[test]
@@ -186,17 +190,17 @@ mod tests {
         assert_eq!(lines.len(), 501);
         assert_eq!(lines[0], log_columns(1).join(","));
         for l in &lines[1..] {
-            assert_eq!(l.split(',').count(), 103, "{l}");
+            assert_eq!(l.split(',').count(), 105, "{l}");
         }
         // Numbers read back exactly.
         let row: Vec<&str> = lines[101].split(',').collect();
         let s = &sim.guided.samples[100];
         assert_eq!(row[0].parse::<f64>().unwrap(), s.record.time);
         assert_eq!(row[1].parse::<f64>().unwrap(), s.q[0]);
-        assert_eq!(row[97].parse::<f64>().unwrap(), s.record.fext_hat[5]);
-        assert_eq!(row[98], if s.record.active() { "1" } else { "0" });
-        assert_eq!(row[99], s.record.status.as_str());
-        assert_eq!(row[101].parse::<u32>().unwrap(), s.timing.qp_ns);
+        assert_eq!(row[99].parse::<f64>().unwrap(), s.record.fext_hat[5]);
+        assert_eq!(row[100], if s.record.active() { "1" } else { "0" });
+        assert_eq!(row[101], s.record.status.as_str());
+        assert_eq!(row[103].parse::<u32>().unwrap(), s.timing.qp_ns);
         let _ = std::fs::remove_dir_all(&dir);
     }
 
