@@ -23,8 +23,8 @@
 
 use safeteach::{StepFlag, StepStatus};
 use safeteach_dynamics::{forward_kinematics, mass_matrix, Data};
-use safeteach_sim::run::{run, RunOptions};
-use safeteach_sim::scenario::{Scenario, EGG_TOML};
+mod common;
+use common::egg_edited_run;
 
 /// What one run's balance gives (J).
 #[derive(Debug)]
@@ -54,18 +54,11 @@ fn balance(dt: f64) -> Balance {
 
 /// The balance of the egg run with the control period `dt` and the text `from` replaced by `to`.
 fn balance_of(dt: f64, from: &str, to: &str) -> Balance {
-    let text = EGG_TOML.replace("dt = 0.001", &format!("dt = {dt}"));
-    assert_eq!(text.matches(from).count(), 1, "{from:?}");
-    let text = text.replace(from, to);
-    let sc = Scenario::from_str(&text, "egg (energy balance)", None).unwrap();
-    let r = run(
-        &sc,
-        &RunOptions {
-            time_steps: false,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let dt_text = format!("dt = {dt}");
+    let (sc, r) = egg_edited_run(
+        &[("dt = 0.001", &dt_text), (from, to)],
+        "egg (energy balance)",
+    );
     assert!(r.plant_failure.is_none());
     let s = &r.samples;
     assert_eq!(s.len(), (sc.file.duration / dt).round() as usize);

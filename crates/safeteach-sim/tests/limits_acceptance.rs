@@ -13,27 +13,15 @@
 use nalgebra::Vector3;
 use safeteach::{Obstacle, StepStatus};
 use safeteach_dynamics::{forward_kinematics, gravity, Data};
-use safeteach_sim::run::{run, RunOptions, RunResult};
-use safeteach_sim::scenario::{Scenario, EGG_TOML};
+mod common;
+use common::egg_edited_run;
+use safeteach_sim::run::RunResult;
+use safeteach_sim::scenario::Scenario;
 use safeteach_sim::summary::passivity;
 use safeteach_sim::truth::SAFE_TOLERANCE_M;
 
 fn variant(replacements: &[(&str, &str)], name: &str) -> (Scenario, RunResult) {
-    let mut text = EGG_TOML.to_string();
-    for (from, to) in replacements {
-        assert_eq!(text.matches(from).count(), 1, "{from:?} not found once");
-        text = text.replace(from, to);
-    }
-    let sc = Scenario::from_str(&text, name, None).unwrap();
-    let r = run(
-        &sc,
-        &RunOptions {
-            time_steps: false,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    (sc, r)
+    egg_edited_run(replacements, name)
 }
 
 /// The acceptance checks of this file's documentation (the passive verdict only with `passive`);
