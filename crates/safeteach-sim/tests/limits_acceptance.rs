@@ -20,10 +20,6 @@ use safeteach_sim::scenario::Scenario;
 use safeteach_sim::summary::passivity;
 use safeteach_sim::truth::SAFE_TOLERANCE_M;
 
-fn variant(replacements: &[(&str, &str)], name: &str) -> (Scenario, RunResult) {
-    egg_edited_run(replacements, name)
-}
-
 /// The acceptance checks of this file's documentation (the passive verdict only with `passive`);
 /// returns the closest approach (m) and the
 /// largest torque rate (Nm/s) for the report.
@@ -103,7 +99,7 @@ fn assert_acceptance(name: &str, sc: &Scenario, r: &RunResult, passive: bool) ->
 /// to 80 N and is held for 1.1 s. Without the rate rows this gave `|dτ/dt|` of 7 600–22 300 Nm/s.
 #[test]
 fn an_abrupt_strong_push_keeps_every_limit() {
-    let (sc, r) = variant(&[("ramp = 0.2", "ramp = 0.002")], "abrupt-push");
+    let (sc, r) = egg_edited_run(&[("ramp = 0.2", "ramp = 0.002")], "abrupt-push");
     let (_, rate) = assert_acceptance("abrupt push", &sc, &r, true);
     // The rate rows did work: the grasp needs more than the rate limit allows in one step.
     assert!(
@@ -119,7 +115,7 @@ fn an_abrupt_strong_push_keeps_every_limit() {
 #[test]
 #[ignore = "open: a 120 N force step within 1 ms ends 1.84 mm inside D_s"]
 fn a_stiff_abrupt_hand_keeps_every_limit() {
-    let (sc, r) = variant(
+    let (sc, r) = egg_edited_run(
         &[
             ("ramp = 0.2", "ramp = 0.001"),
             ("stiffness = 400.0", "stiffness = 1500.0"),
@@ -131,7 +127,7 @@ fn a_stiff_abrupt_hand_keeps_every_limit() {
 }
 
 fn reference(end: &str, name: &str) -> (Scenario, RunResult) {
-    variant(
+    egg_edited_run(
         &[(
             "{ time = 6.0, offset = [0.0, 0.3, 0.0], rotation = [0.0, 0.0, 1.5] }",
             end,
@@ -207,7 +203,7 @@ fn a_reference_beyond_reach_stays_passive() {
 }
 
 fn estimate_error() -> (Scenario, RunResult) {
-    variant(
+    egg_edited_run(
         &[(
             "form = \"exact\"",
             "form = \"exact\"\nexternal_torque_error = 0.5\n\n[sensors]\nbias = 0.3\nnoise_std = 0.3\nnoise_bound = 0.2",

@@ -71,6 +71,32 @@ const LIMIT_SHRINK: f64 = 1e-9;
 /// `|b| + ‖a‖‖u‖`: a few hundred roundings of the data's scale, as `qp::FEAS_TOL`.
 const VIOLATION_RTOL: f64 = 1e-9;
 
+/// Whether `u` violates the row `a·u ≤ b` beyond [`VIOLATION_RTOL`].
+fn row_violated(a: &Vec6, b: f64, u: &Vec6) -> bool {
+    a.dot(u) - b > VIOLATION_RTOL * (b.abs() + a.norm() * u.norm())
+}
+
+/// The interval a joint's command may take: the effort interval `effort` and, after a first
+/// command, the rate interval `rate` around the previous one, intersected. Where the two are
+/// disjoint the end of the rate interval nearest the effort interval (a rate violation is what
+/// the robot aborts on), or with `effort_wins` the effort interval.
+fn command_interval(effort: (f64, f64), rate: Option<(f64, f64)>, effort_wins: bool) -> (f64, f64) {
+    let (lo, hi) = effort;
+    match rate {
+        None => (lo, hi),
+        Some((rlo, rhi)) if rlo > hi || rhi < lo => {
+            if effort_wins {
+                (lo, hi)
+            } else if rlo > hi {
+                (rlo, rlo)
+            } else {
+                (rhi, rhi)
+            }
+        }
+        Some((rlo, rhi)) => (lo.max(rlo), hi.min(rhi)),
+    }
+}
+
 /// One candidate booking of `Δu`: a split into `ΔK Δξ − ΔD e` (51), or the nominal `K`, `D`
 /// with `Δu`'s power booked directly; with what the tank would do with it.
 #[derive(Clone, Copy)]
@@ -171,9 +197,10 @@ pub struct Controller<const N: usize> {
     /// The rows in `u` (all six columns), in priority order: hard rows, obstacles, joints.
     rows_a: [Vec6; QP_CAPACITY],
     rows_b: [f64; QP_CAPACITY],
-    /// The same rows with `u`'s moment fixed at `k^d`'s (moment columns moved into `b`).
-    force_a: [Vec6; QP_CAPACITY],
-    force_b: [f64; QP_CAPACITY],
+    /// The obstacle rows of the paper's projection (with `u`'s moment fixed at `k^d`'s, its
+    /// columns moved into `b`, except in the exact6 form).
+    force_a: [Vec6; MAX_OBSTACLES],
+    force_b: [f64; MAX_OBSTACLES],
     /// Number of hard rows and of all rows of the current step.
     n_hard: usize,
     n_rows: usize,
@@ -258,8 +285,8 @@ impl<const N: usize> Controller<N> {
             obstacle_dr: [Vector3::zeros(); MAX_OBSTACLES],
             rows_a: [Vec6::zeros(); QP_CAPACITY],
             rows_b: [0.0; QP_CAPACITY],
-            force_a: [Vec6::zeros(); QP_CAPACITY],
-            force_b: [0.0; QP_CAPACITY],
+            force_a: [Vec6::zeros(); MAX_OBSTACLES],
+            force_b: [0.0; MAX_OBSTACLES],
             n_hard: 0,
             n_rows: 0,
             k_prime_prev: k,
@@ -302,6 +329,16 @@ impl<const N: usize> Controller<N> {
     /// limits are not in the QP.
     pub fn joint_limits(&self) -> Option<&JointLimitModel<N>> {
         self.limits.as_ref()
+    }
+
+    /// The effort limits and the largest change of the command per period, both shrunk by
+    /// [`LIMIT_SHRINK`]: what the hard rows and the last clamp hold the command to.
+    fn shrunk_limits(&self) -> (JointVec<N>, f64) {
+        let s = &self.settings;
+        (
+            self.model.limits().effort * (1.0 - LIMIT_SHRINK),
+            s.torque_rate_limit * s.dt * (1.0 - LIMIT_SHRINK),
+        )
     }
 
     /// Whether the reference is usable: finite, a unit quaternion, within
@@ -469,6 +506,7 @@ impl<const N: usize> Controller<N> {
     ///
     /// Flags the boundary, an unsafe state (`h < 0`) and a start outside the safe set.
     fn rows(&mut self) {
+        let (eff, r) = self.shrunk_limits();
         let s = &self.settings;
         let st = &mut self.state;
         let tau_hat = JointVec::<N>::from_fn(|j, _| st.tau_hat[j]);
@@ -485,22 +523,14 @@ impl<const N: usize> Controller<N> {
         let mut n = 0;
         // 1. Hard rows.
         if self.limits.is_some() {
-            let eff = self.model.limits().effort * (1.0 - LIMIT_SHRINK);
             let g = self.data.gravity;
-            let r = s.torque_rate_limit * s.dt * (1.0 - LIMIT_SHRINK);
             for j in 0..N {
+                // In units of (Jᵀu)_j: τ_j = (Jᵀu)_j + G_j − (JᵀF̂)_j, τ_ng,j = (Jᵀu)_j − (JᵀF̂)_j.
                 let tau0 = g[j] - jt_fext[j];
-                let (mut lo, mut hi) = (-eff[j] - tau0, eff[j] - tau0);
-                if let Some(prev) = self.prev_tau_ng {
-                    let (rlo, rhi) = (prev[j] - r + jt_fext[j], prev[j] + r + jt_fext[j]);
-                    (lo, hi) = if rlo > hi {
-                        (rlo, rlo)
-                    } else if rhi < lo {
-                        (rhi, rhi)
-                    } else {
-                        (lo.max(rlo), hi.min(rhi))
-                    };
-                }
+                let rate = self
+                    .prev_tau_ng
+                    .map(|p| (p[j] - r + jt_fext[j], p[j] + r + jt_fext[j]));
+                let (lo, hi) = command_interval((-eff[j] - tau0, eff[j] - tau0), rate, false);
                 let col = Vec6::from_fn(|i, _| jac[(i, j)]);
                 self.rows_a[n] = col;
                 self.rows_b[n] = hi;
@@ -535,10 +565,13 @@ impl<const N: usize> Controller<N> {
             }
         }
         // 3. Joint-limit rows: q̈ = B u + q̈₀, B = M⁻¹Jᵀ, q̈₀ = M⁻¹(τ̂_ext − JᵀF̂_ext − C q̇).
+        // B's linear columns are M⁻¹J_linᵀ = Pᵀ, which the barrier state holds already; only
+        // the angular ones are solved for here.
         if let Some(lim) = &self.limits {
-            let mut b = jac.transpose();
-            forward_substitute(&self.data.mass_chol, &mut b);
-            back_substitute(&self.data.mass_chol, &mut b);
+            let mut b_ang: nalgebra::SMatrix<f64, N, 3> = jac.fixed_rows::<3>(3).transpose();
+            forward_substitute(&self.data.mass_chol, &mut b_ang);
+            back_substitute(&self.data.mass_chol, &mut b_ang);
+            let p = &bs.lin_per_torque;
             let mut qdd0 = tau_hat - jt_fext - self.data.coriolis_qd;
             forward_substitute(&self.data.mass_chol, &mut qdd0);
             back_substitute(&self.data.mass_chol, &mut qdd0);
@@ -561,7 +594,7 @@ impl<const N: usize> Controller<N> {
                 };
                 let (lo, hi, h) = lim.acceleration_bounds(j, q[j], qd[j], margin);
                 h_min = h_min.min(h);
-                let row = Vec6::from_fn(|i, _| b[(j, i)]);
+                let row = Vec6::from_fn(|i, _| if i < 3 { p[(i, j)] } else { b_ang[(j, i - 3)] });
                 self.rows_a[n] = row;
                 self.rows_b[n] = hi - qdd0[j];
                 self.rows_a[n + 1] = -row;
@@ -629,17 +662,10 @@ impl<const N: usize> Controller<N> {
         let mut dtau = JointVec::<N>::zeros();
         let mut result = (pa, sol, 0usize);
         // B: the limits, if u_A violates one of their rows.
-        let violated = |i: usize, a: &[Vec6], b: &[f64]| {
-            let viol = a[i].dot(&u_a) - b[i];
-            viol > VIOLATION_RTOL * (b[i].abs() + a[i].norm() * u_a.norm())
-        };
-        let limit_rows = (0..nh).chain(nh + n_obst..m);
+        let mut limit_rows = (0..nh).chain(nh + n_obst..m);
         if self.limits.is_some()
-            && limit_rows
-                .clone()
-                .any(|i| violated(i, &self.rows_a, &self.rows_b))
+            && limit_rows.any(|i| row_violated(&self.rows_a[i], self.rows_b[i], &u_a))
         {
-            self.state.rec.flags.insert(StepFlag::TorqueLimitActive);
             let l = self.data.mass_chol;
             let mut linv = JointMat::<N>::identity();
             forward_substitute(&l, &mut linv);
@@ -706,8 +732,8 @@ impl<const N: usize> Controller<N> {
             if rec.joint_rows_active > 0 {
                 rec.flags.insert(StepFlag::JointLimitActive);
             }
-            if rec.torque_rows_active == 0 {
-                rec.flags.remove(StepFlag::TorqueLimitActive);
+            if rec.torque_rows_active > 0 {
+                rec.flags.insert(StepFlag::TorqueLimitActive);
             }
         } else {
             let rec = &mut self.state.rec;
@@ -729,9 +755,7 @@ impl<const N: usize> Controller<N> {
             // Name the kinds of row that the command violates (measured in u, which is as exact
             // as J⁻¹; the torque of stage B is exact).
             for i in nh..m {
-                let (a, b) = (self.rows_a[i], self.rows_b[i]);
-                let viol = a.dot(&u) - b;
-                if viol > VIOLATION_RTOL * (b.abs() + a.norm() * u.norm()) {
+                if row_violated(&self.rows_a[i], self.rows_b[i], &u) {
                     rec.flags.insert(if i < nh + n_obst {
                         StepFlag::ObstacleRelaxed
                     } else {
@@ -924,35 +948,18 @@ impl<const N: usize> Controller<N> {
         let dt = s.dt;
         let g = tau - tau_ng;
         let eff = self.model.limits().effort;
-        let (eff_in, r) = (
-            eff * (1.0 - LIMIT_SHRINK),
-            s.torque_rate_limit * dt * (1.0 - LIMIT_SHRINK),
-        );
         let mut out = tau_ng;
-        // Where the rate and effort intervals are disjoint the rate wins (the robot rejects a
-        // rate violation), except in a fault, whose command must stay within the efforts.
-        let fault = matches!(self.state.rec.status, StepStatus::Fault(_));
         // Without the limit rows (the paper's QP) the command is only flagged, never clamped.
-        let limits = self.limits.is_some();
-        for j in 0..N {
-            if !limits {
-                break;
-            }
-            let (mut lo, mut hi) = (-eff_in[j] - g[j], eff_in[j] - g[j]);
-            if let Some(prev) = self.prev_tau_ng {
-                let (rlo, rhi) = (prev[j] - r, prev[j] + r);
-                (lo, hi) = if fault && (rlo > hi || rhi < lo) {
-                    (lo, hi)
-                } else if rlo > hi {
-                    (rlo, rlo)
-                } else if rhi < lo {
-                    (rhi, rhi)
-                } else {
-                    (lo.max(rlo), hi.min(rhi))
-                };
-            }
-            if lo <= hi {
-                out[j] = out[j].clamp(lo, hi);
+        if self.limits.is_some() {
+            let (eff_in, r) = self.shrunk_limits();
+            // In a fault the effort interval wins: the fault command must stay within it.
+            let fault = matches!(self.state.rec.status, StepStatus::Fault(_));
+            for j in 0..N {
+                let rate = self.prev_tau_ng.map(|p| (p[j] - r, p[j] + r));
+                let (lo, hi) = command_interval((-eff_in[j] - g[j], eff_in[j] - g[j]), rate, fault);
+                if lo <= hi {
+                    out[j] = out[j].clamp(lo, hi);
+                }
             }
         }
         let rec = &mut self.state.rec;

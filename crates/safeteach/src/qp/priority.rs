@@ -122,14 +122,16 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
                 return out;
             }
         }
-        out.solves += 1;
-        out.status = self.solve(k, a, &rb[..m]).status;
+        // The last solve of the relaxations is the projection over all rows as relaxed.
+        out.status = self.sol.status;
         out
     }
 
     /// The smallest uniform relaxation `t` of rows `[lo, hi)` (normalised by `norm`) such that
     /// rows `[0, hi)` with `rb` are feasible, `rb[lo..hi]` already at `b`; on return
-    /// `rb[lo..hi]` holds the relaxed right-hand sides. `Err` carries a failed solve's status.
+    /// `rb[lo..hi]` holds the relaxed right-hand sides and (for `lo < hi`) the workspace's
+    /// solution is the projection over rows `[0, hi)` with them. `Err` carries a failed solve's
+    /// status.
     #[allow(clippy::too_many_arguments)]
     fn relaxation(
         &mut self,
@@ -211,6 +213,8 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
             return Ok(t);
         }
         set(rb, t_hi);
+        *solves += 1;
+        self.solve(k, &a[..hi], &rb[..hi]);
         Ok(t_hi)
     }
 
