@@ -547,7 +547,7 @@ impl<const N: usize> Controller<N> {
             let mut row = match o {
                 Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &bs),
             };
-            tighten(&mut row, &bs, &self.torque_error);
+            tighten(&mut row, &bs, &self.torque_error, s.robust_gamma);
             self.obstacle_dr[i] = row.vdot_coefficient;
             self.rows_a[n] = row.a;
             self.rows_b[n] = row.b;
@@ -592,7 +592,7 @@ impl<const N: usize> Controller<N> {
                 } else {
                     0.0
                 };
-                let (lo, hi, h) = lim.acceleration_bounds(j, q[j], qd[j], margin);
+                let (lo, hi, h) = lim.acceleration_bounds(j, q[j], qd[j], margin, s.robust_gamma);
                 h_min = h_min.min(h);
                 let row = Vec6::from_fn(|i, _| if i < 3 { p[(i, j)] } else { b_ang[(j, i - 3)] });
                 self.rows_a[n] = row;

@@ -43,6 +43,7 @@ pub use controller::{
 pub use error::{ControllerError, UnknownName};
 pub use settings::{
     DynamicsForm, LimitSettings, Obstacle, PerJoint, Settings, Sphere, TankSettings,
+    DEFAULT_ROBUST_GAMMA,
 };
 pub use status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};

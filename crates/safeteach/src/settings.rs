@@ -269,6 +269,22 @@ pub struct Settings {
     /// stay the same).
     #[serde(skip_serializing_if = "PerJoint::is_zero")]
     pub external_torque_error: PerJoint,
+    /// Slope `λ` (1/s) of the linear term that the robust margin adds to the class-K function:
+    /// a row's margin `m` is charged in full at the boundary (`h ≤ 0`) and fades as `m − λ h`
+    /// to 0 at `h = m/λ`, i.e. the row is the robust CBF `ḣ ≥ −(γ κ(h) + min(m, λ h)) + m`
+    /// (`docs/math.md`, "Robust margin"). Without it the paper's `κ = γ h³` holds the arm where
+    /// `γ h³ = m`, 10–18 cm out for 0.5 Nm on a Panda; with 50/s, within a millimetre of `D_s`.
+    /// 0 charges the margin everywhere. Not written when it is the default.
+    #[serde(skip_serializing_if = "is_default_robust_gamma")]
+    pub robust_gamma: f64,
+}
+
+/// The default `robust_gamma` (1/s): the joint velocity rows' `γ_v`, well inside the 1 ms
+/// period's stable range (`λ dt = 0.05`).
+pub const DEFAULT_ROBUST_GAMMA: f64 = 50.0;
+
+fn is_default_robust_gamma(v: &f64) -> bool {
+    *v == DEFAULT_ROBUST_GAMMA
 }
 
 impl Default for Settings {
@@ -295,6 +311,7 @@ impl Default for Settings {
             max_reference_distance: 1.0,
             max_reference_speed: [3.4, 5.0],
             external_torque_error: PerJoint::All(0.0),
+            robust_gamma: DEFAULT_ROBUST_GAMMA,
         }
     }
 }
@@ -413,6 +430,13 @@ impl Settings {
                     "a bound on |τ̂_ext − τ_ext| (Nm) must be finite and ≥ 0",
                 ));
             }
+        }
+        if !(self.robust_gamma.is_finite() && self.robust_gamma >= 0.0) {
+            return Err(invalid(
+                "robust_gamma",
+                self.robust_gamma,
+                "must be finite and ≥ 0 (1/s)",
+            ));
         }
         if !(self.max_jacobian_condition.is_finite() && self.max_jacobian_condition > 1.0) {
             return Err(invalid(
@@ -546,6 +570,23 @@ mod tests {
             "{e}"
         );
         s.external_torque_error = PerJoint::All(0.5);
+        assert!(s.validate().is_ok());
+    }
+
+    #[test]
+    fn robust_gamma_is_validated() {
+        let mut s = Settings::default();
+        assert_eq!(s.robust_gamma, DEFAULT_ROBUST_GAMMA);
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            s.robust_gamma = bad;
+            let e = s.validate().unwrap_err().to_string();
+            assert!(
+                e.contains("robust_gamma") && e.contains(&format!("{bad}")),
+                "{e}"
+            );
+        }
+        // 0 is allowed: the margin is charged everywhere.
+        s.robust_gamma = 0.0;
         assert!(s.validate().is_ok());
     }
 }

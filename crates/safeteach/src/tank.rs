@@ -11,7 +11,10 @@
 //!   tank can pay explains it (0 otherwise).
 //!
 //! `φ = 0` at or above `T̄` (storage off), else 1; `σ = 1` when `P_K + P_u > 0` (the step draws
-//! energy, Sec. III-E), `σ = φ` otherwise. Integrated over one control period with
+//! energy, Sec. III-E), `σ = φ` otherwise. At `T̄` the step's own dissipation pays its draw
+//! first, `Ṫ = min(0, P_D − P_K − P_u)`: the paper's switch drops `P_D` there and charges the
+//! draw in full, which empties a full tank for work that the same step's damper more than
+//! dissipated. Integrated over one control period with
 //! `K̇' = (K'ₖ − K'ₖ₋₁)/dt`, so that the energy drawn in a step is exactly
 //! `½ Δξᵀ (K'ₖ − K'ₖ₋₁) Δξ` (66).
 
@@ -89,13 +92,21 @@ impl Tank {
         let phi = if self.energy < self.upper { 1.0 } else { 0.0 };
         let draw = p_k + p_u;
         let sigma = if draw > 0.0 { 1.0 } else { phi };
+        // At T̄ (φ = 0) the step's own dissipation still pays its draw; only the surplus is
+        // dropped: `min(0, P_D − draw)` (the balance of `docs/math.md`, "Passivity by ports",
+        // holds for both since `P_D ≤ eᵀD'e`, and `T` never rises above T̄).
+        let rate = if phi > 0.0 {
+            p_d - sigma * draw
+        } else {
+            (p_d - draw).min(0.0)
+        };
         TankUpdate {
             phi,
             sigma,
             p_d,
             p_k,
             p_u,
-            energy: self.energy + dt * (phi * p_d - sigma * draw),
+            energy: self.energy + dt * rate,
         }
     }
 
@@ -147,6 +158,11 @@ mod tests {
         );
         let u = full.predict(3.0, 5.0, 0.0, 0.1);
         assert_eq!((u.phi, u.sigma), (0.0, 1.0), "a draw is always booked");
+        // ... net of the same step's dissipation: 0.1 s × (3 − 5) W.
+        assert!((u.energy - (2.0 - 0.1 * 2.0)).abs() < 1e-15, "{}", u.energy);
+        // A draw that the step's dissipation covers leaves a full tank full, not above T̄.
+        let u = full.predict(3.0, 2.0, 0.0, 0.1);
+        assert_eq!(u.energy, 2.0);
         assert!(!Tank::new(&TankSettings {
             initial_energy: 0.2,
             upper_bound: 2.0,

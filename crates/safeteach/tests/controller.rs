@@ -112,8 +112,14 @@ fn tank_balance_stays_above_delta_and_switches_as_specified() {
                     "σ at t = {}",
                     r.time
                 );
-                // (10) integrated over the period; refunds beyond T̄ are dropped.
-                let balance = prev_energy + 1e-3 * (r.tank_phi * r.p_d - r.tank_sigma * paid);
+                // (10) integrated over the period; refunds beyond T̄ are dropped, and at T̄
+                // (φ = 0) the step's dissipation pays its draw first.
+                let rate = if phi > 0.0 {
+                    r.p_d - r.tank_sigma * paid
+                } else {
+                    (r.p_d - paid).min(0.0)
+                };
+                let balance = prev_energy + 1e-3 * rate;
                 assert!((r.tank_balance - balance).abs() < 1e-12 * (1.0 + balance.abs()));
                 let expect = balance.min(tank.upper_bound.max(prev_energy));
                 assert!((r.tank_energy - expect).abs() < 1e-12 * (1.0 + expect.abs()));

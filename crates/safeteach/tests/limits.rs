@@ -155,7 +155,7 @@ impl JointBarriers {
 
     /// `ḣ + γ h` of the four barriers of joint `j` (upper and lower position, upper and lower
     /// velocity) at `(q, q̇, q̈)`, with `ḣ = h'(s) ṡ − v̇`; and the smaller position `h`.
-    fn slacks(&self, j: usize, q: f64, qd: f64, qdd: f64) -> ([f64; 4], f64) {
+    fn slacks(&self, j: usize, q: f64, qd: f64, qdd: f64) -> ([f64; 4], [f64; 2]) {
         let (a, tr) = (self.a[j], self.tr[j]);
         // Upper: s = q_max − q (ṡ = −q̇), v = q̇ (v̇ = q̈).
         let (hu, du) = Self::braking(self.upper[j] - q, qd, a, tr);
@@ -166,7 +166,7 @@ impl JointBarriers {
         // h = v_max ∓ q̇, ḣ = ∓q̈.
         let vel_up = -qdd + self.gv * (self.vmax[j] - qd);
         let vel_lo = qdd + self.gv * (self.vmax[j] + qd);
-        ([pos_up, pos_lo, vel_up, vel_lo], hu.min(hl))
+        ([pos_up, pos_lo, vel_up, vel_lo], [hu, hl])
     }
 
     /// The largest `q̈_j` that the upper rows of joint `j` allow (from [`Self::slacks`]).
@@ -205,6 +205,11 @@ struct ArmStep {
     /// Whether to check the velocity barriers (they carry no robust margin, so they are not
     /// checked under an estimate error).
     velocity: bool,
+    /// Under an estimate error bounded by `δ` (the second field) with the margin's slope `λ`
+    /// (the first): the robust rows certify `ḣ ≥ −γκ(h) − min(m, λ h⁺)`, `m` the worst case of
+    /// the error in the row's units, computed here from the model (`docs/math.md`, "Robust
+    /// margin for the external-torque estimate").
+    robust: Option<(f64, JointVec<6>)>,
 }
 
 impl ArmStep {
@@ -218,6 +223,7 @@ impl ArmStep {
             limits_projection: cmd.record.qp.rows > cmd.record.obstacles,
             qp_scale: cmd.record.u.abs().sum() + cmd.record.kd.abs().sum(),
             velocity: true,
+            robust: None,
         }
     }
 }
@@ -250,7 +256,16 @@ fn assert_joint_barriers(
     let terms = st.tau.abs() + st.tau_ext.abs() + cqd.abs() + g.abs() + qp_data;
     let mut worst = f64::NEG_INFINITY;
     for j in 0..6 {
-        let (s, _) = jb.slacks(j, q[j], qd[j], qdd[j]);
+        let (s, h) = jb.slacks(j, q[j], qd[j], qdd[j]);
+        // The class-K term that the robust margin forgives above the boundary: the error moves
+        // q̈_j by at most m_j = Σ_i |M⁻¹_ji| δ_i.
+        let forgiven = |k: usize| match (&st.robust, k) {
+            (Some((lambda, delta)), 0 | 1) => {
+                let m_j = (0..6).map(|i| minv[(j, i)].abs() * delta[i]).sum::<f64>();
+                m_j.min(lambda * h[k].max(0.0))
+            }
+            _ => 0.0,
+        };
         let lin = (0..6).map(|i| minv[(j, i)].abs() * terms[i]).sum::<f64>();
         let scale = lin + (jb.gp + jb.gv) * (jb.vmax[j] + qd[j].abs()) + qd[j].abs() / jb.tr[j];
         let tol = 1e-9 * scale.max(1.0);
@@ -267,6 +282,7 @@ fn assert_joint_barriers(
                 "upper velocity",
                 "lower velocity",
             ][k];
+            let allowance = allowance + forgiven(k);
             worst = worst.max(-(slack + allowance) / tol);
             assert!(
                 slack + allowance >= -tol,
@@ -362,7 +378,14 @@ fn assert_obstacle_barriers(
         } else {
             a.fixed_rows::<3>(0).norm()
         };
-        let allowance = st.relaxation * row_norm / dr.norm();
+        let mut allowance = st.relaxation * row_norm / dr.norm();
+        if let Some((lambda, delta)) = &st.robust {
+            // ḣ moves with v̇ along n = (ρ − c)/‖ρ − c‖, and v̇ by (J M⁻¹)[0:3] per Nm of error.
+            let (minv, _, _) = joint_dynamics(m, d, &st.q, &st.qd);
+            let per_nm = (d.jacobian.fixed_rows::<3>(0) * minv).tr_mul(&(dr / dr.norm()));
+            let m_h = per_nm.abs().dot(delta);
+            allowance += m_h.min(lambda * h.max(0.0));
+        }
         let qp_tol = 1e-9 * (b.abs() + a.norm() * rec.u.norm()) / dr.norm();
         let tol = 1e-6 * hdot.abs().max(1.0) + qp_tol;
         assert!(
@@ -916,6 +939,11 @@ fn random_settings(g: &mut Gen, k_c: f64) -> Settings {
         k_c: Some(k_c),
         torque_rate_limit: 10f64.powf(uniform(g, 1.0, 3.7)),
         external_torque_error: PerJoint::All(delta),
+        robust_gamma: if g.next() < 0.0 {
+            0.0
+        } else {
+            uniform(g, 1.0, 100.0)
+        },
         limits: LimitSettings {
             enabled: true,
             braking_torque_share: uniform(g, 0.1, 1.0),
@@ -1064,6 +1092,7 @@ fn stacked_limits_case(seed: u64, k_c: f64, seen: &mut Seen) {
             let truth = ArmStep {
                 tau_ext: tau_hat - e,
                 velocity: false,
+                robust: Some((ctrl.settings().robust_gamma, JointVec::<6>::from(delta))),
                 ..arm
             };
             assert_joint_barriers(&jb, &m, &mut d, &truth, &format!("{what}, error {e:?}"));

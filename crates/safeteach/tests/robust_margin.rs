@@ -97,17 +97,27 @@ fn margin_is_the_worst_case_through_the_forward_dynamics() {
 }
 
 /// The controller's rows stage applies it: with a bound, each recorded `b_CBF` is lower than
-/// without by the brute-force worst case, and the row `a_CBF` is the same.
+/// without by the brute-force worst case `m`, faded above the boundary with the slope
+/// `robust_gamma` = λ to `m − min(m, ‖Δρ‖ λ h⁺)` (the row's slack is `‖Δρ‖` times that of (41));
+/// the row `a_CBF` is the same. λ = 0 charges `m` in full.
 #[test]
 fn controller_rows_are_tightened_by_the_worst_case() {
+    for lambda in [0.0, 2.0, DEFAULT_ROBUST_GAMMA] {
+        tightened_by_the_worst_case(lambda);
+    }
+}
+
+fn tightened_by_the_worst_case(lambda: f64) {
     let m = model();
     let obstacles = [egg([0.0, 0.12, 0.0]), egg([0.1, 0.0, 0.05])];
     let delta = [0.5, 0.5, 0.4, 0.3, 0.2, 0.2];
     let robust = Settings {
         external_torque_error: PerJoint::Each(delta),
+        robust_gamma: lambda,
         ..Settings::default()
     };
     let mut g = Gen(3);
+    let (mut full, mut faded) = (0, 0);
     for _ in 0..20 {
         let mut plain = Controller::new(m.clone(), Settings::default(), &obstacles).unwrap();
         let mut tight = Controller::new(m.clone(), robust.clone(), &obstacles).unwrap();
@@ -127,11 +137,20 @@ fn controller_rows_are_tightened_by_the_worst_case() {
             let (worst, scale) = brute_force(&m, &input.q, &input.qd, &tau, &dr, &delta);
             let tol = 1e-16 * 1e4 * (1.0 + scale) * 10.0;
             assert_eq!(a.a_cbf[i], b.a_cbf[i]);
+            let expect = (worst - dr.norm() * lambda * a.h[i].max(0.0)).clamp(0.0, worst);
+            full += (expect == worst) as usize;
+            faded += (expect < worst && expect > 0.0) as usize;
             let lowered = a.b_cbf[i] - b.b_cbf[i];
             assert!(
-                (lowered - worst).abs() <= tol + 1e-14 * a.b_cbf[i].abs(),
-                "obstacle {i}: b lowered by {lowered}, brute force {worst}"
+                (lowered - expect).abs() <= tol + 1e-14 * a.b_cbf[i].abs(),
+                "λ = {lambda}, obstacle {i}: b lowered by {lowered}, expected {expect} \
+                 (brute force {worst}, h = {})",
+                a.h[i]
             );
         }
+    }
+    println!("λ = {lambda}: {full} rows charged in full, {faded} in part");
+    if lambda == 0.0 {
+        assert_eq!(full, 40);
     }
 }

@@ -28,6 +28,7 @@
 //! Both bounds of a side act on the same row (`q̈_j` is affine in `u`), so each side of each
 //! joint is one QP row with the tighter of the two bounds.
 
+use super::robust::charged_margin;
 use crate::settings::LimitSettings;
 use safeteach_dynamics::{JointVec, Model};
 
@@ -141,16 +142,26 @@ impl<const N: usize> JointLimitModel<N> {
     /// a torque error of 0.5 Nm moves a light wrist joint by ~10² rad/s², more than the whole
     /// range `2 γ_v v_max` of the velocity rows at rest, so tightening those would leave no
     /// acceleration at all; the position barrier, whose bound grows with the distance to the
-    /// limit, can carry it.
-    pub fn acceleration_bounds(&self, j: usize, q: f64, qd: f64, margin: f64) -> (f64, f64, f64) {
+    /// limit, can carry it. Each side is charged [`charged_margin`] of `margin` at its own `h`
+    /// with the slope `lambda` (1/s): in full at the limit, nothing from `h = margin/λ` on.
+    pub fn acceleration_bounds(
+        &self,
+        j: usize,
+        q: f64,
+        qd: f64,
+        margin: f64,
+        lambda: f64,
+    ) -> (f64, f64, f64) {
         let (a, tr) = (self.deceleration[j], self.ramp_time[j]);
         let (gp, gv, vmax) = (self.position_gamma, self.velocity_gamma, self.velocity[j]);
         // Upper: s = q_max − q, v = q̇.
         let (hu, du) = braking_barrier(self.upper[j] - q, qd, a, tr);
-        let hi = (gp * hu - du * qd - margin).min(gv * (vmax - qd));
+        let hi =
+            (gp * hu - du * qd - charged_margin(margin, hu, 1.0, lambda)).min(gv * (vmax - qd));
         // Lower: s = q − q_min, v = −q̇.
         let (hl, dl) = braking_barrier(q - self.lower[j], -qd, a, tr);
-        let lo = (-gp * hl - dl * qd + margin).max(-gv * (vmax + qd));
+        let lo =
+            (-gp * hl - dl * qd + charged_margin(margin, hl, 1.0, lambda)).max(-gv * (vmax + qd));
         (lo, hi, hu.min(hl))
     }
 }

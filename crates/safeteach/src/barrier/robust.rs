@@ -35,15 +35,28 @@ pub fn robust_margin(row: &BarrierRow, st: &BarrierState, delta: &[f64; 6]) -> f
     m
 }
 
-/// Tightens the row by its robust margin: `b' = b − Σ_j |c_j| δ_j`; records the margin. With
-/// every `δ_j = 0` the row is unchanged.
-pub fn tighten(row: &mut BarrierRow, st: &BarrierState, delta: &[f64; 6]) {
+/// The part of a margin `m` that a barrier at value `h` is charged with the linear class-K
+/// term of slope `λ` (`scale` converts `λ h` into the row's units): `m` in full at and inside
+/// the boundary, `m − scale λ h` above it, 0 from `h = m / (scale λ)` on. The row
+/// `ḣ ≥ −γ κ(h) + m − min(m, λ h)` is the robust CBF `ḣ_est − m ≥ −α(h)` with the class-K
+/// function `α(h) = γ κ(h) + min(m, λ h⁺)`: whatever the error, the true `ḣ ≥ −α(h)`, so the
+/// safe set stays invariant, and the arm is held near `h = m/λ` instead of `γ κ(h) = m`.
+/// `λ = 0` charges `m` everywhere.
+pub fn charged_margin(m: f64, h: f64, scale: f64, lambda: f64) -> f64 {
+    (m - scale * lambda * h.max(0.0)).clamp(0.0, m)
+}
+
+/// Tightens the row by its robust margin, [`charged_margin`] of `m = Σ_j |c_j| δ_j` with the
+/// slope `lambda` (1/s): `b' = b − m + min(m, d λ h)`, the row's slack being `d` times that of
+/// (41) (`d = ‖c_v̇‖`); records the charged margin. With every `δ_j = 0` the row is unchanged.
+pub fn tighten(row: &mut BarrierRow, st: &BarrierState, delta: &[f64; 6], lambda: f64) {
     if delta.iter().all(|d| *d == 0.0) {
         return;
     }
     let m = robust_margin(row, st, delta);
-    row.b -= m;
-    row.robust_margin = m;
+    let charged = charged_margin(m, row.h, row.vdot_coefficient.norm(), lambda);
+    row.b -= charged;
+    row.robust_margin = charged;
 }
 
 #[cfg(test)]
@@ -94,11 +107,45 @@ mod tests {
         let m = robust_margin(&row, &st, &delta);
         // Both are sums of 6 products of O(1) numbers: agreement to rounding.
         assert!((m - worst).abs() < 1e-12, "{m} vs {worst}");
+        // λ = 0: the margin in full, whatever h.
         let mut tight = row;
-        tighten(&mut tight, &st, &delta);
+        tighten(&mut tight, &st, &delta, 0.0);
         assert_eq!(tight.b, row.b - m);
         let mut same = row;
-        tighten(&mut same, &st, &[0.0; 6]);
+        tighten(&mut same, &st, &[0.0; 6], 50.0);
         assert_eq!(same, row);
+        // λ > 0 at h = 0.1 m/s, d = ‖c_v̇‖: charged m − d λ h (or 0), never more than m.
+        let d = row.vdot_coefficient.norm();
+        let mut faded = row;
+        tighten(&mut faded, &st, &delta, 5.0);
+        let expect = (m - d * 5.0 * row.h).max(0.0);
+        assert!((row.b - faded.b - expect).abs() < 1e-15);
+        // `b − (b − c)` recovers `c` to one rounding of `b` (b = 1).
+        assert!((faded.robust_margin - (row.b - faded.b)).abs() <= f64::EPSILON);
+    }
+
+    /// The charged margin: `m` at and inside the boundary, 0 from `h = m/(scale λ)` on, linear in
+    /// between; what it forgives, `m − charged`, is the class-K term `min(m, scale λ h⁺)`:
+    /// 0 at `h ≤ 0`, nondecreasing, never above `scale λ h` (so that the true `ḣ ≥ −α(h)` with
+    /// `α(0) = 0`, which is what keeps the safe set invariant).
+    #[test]
+    fn the_charged_margin_fades_linearly_above_the_boundary() {
+        let (m, scale, lambda) = (0.8, 0.3, 50.0);
+        let h_free = m / (scale * lambda);
+        assert_eq!(charged_margin(m, -0.5, scale, lambda), m);
+        assert_eq!(charged_margin(m, 0.0, scale, lambda), m);
+        assert_eq!(charged_margin(m, h_free, scale, lambda), 0.0);
+        assert_eq!(charged_margin(m, 10.0 * h_free, scale, lambda), 0.0);
+        let mid = charged_margin(m, 0.5 * h_free, scale, lambda);
+        assert!((mid - 0.5 * m).abs() < 1e-15, "{mid}");
+        let mut prev = 0.0;
+        for i in 0..=400 {
+            let h = -0.1 + i as f64 * 1e-3;
+            let forgiven = m - charged_margin(m, h, scale, lambda);
+            assert!(forgiven >= prev && forgiven >= 0.0);
+            assert!(forgiven <= scale * lambda * h.max(0.0) + 1e-15);
+            prev = forgiven;
+        }
+        assert_eq!(charged_margin(m, 0.3, scale, 0.0), m);
     }
 }
