@@ -8,6 +8,7 @@ use safeteach_sim::scenario::{Scenario, ScenarioError, ScenarioFile, EGG_TOML};
 use safeteach_sim::sweep::{draw, run_seed, sweep, SweepOptions, SweepSpec};
 
 const ROBUSTNESS_TOML: &str = include_str!("../../../scenarios/egg_robustness.toml");
+const MISMATCH_TOML: &str = include_str!("../../../scenarios/egg_mismatch.toml");
 
 fn egg_file() -> ScenarioFile {
     Scenario::egg().expect("egg").file
@@ -68,7 +69,7 @@ fn base_egg_sweep_has_no_violation_in_the_exact_form() {
 
 #[test]
 fn drawn_scenario_written_to_toml_replays_identically() {
-    let file: ScenarioFile = toml::from_str(ROBUSTNESS_TOML).unwrap();
+    let file: ScenarioFile = toml::from_str(MISMATCH_TOML).unwrap();
     let seed = run_seed(7, 3);
     let mut drawn = draw(&file, seed).expect("draw");
     drawn.duration = 2.0;
@@ -100,18 +101,41 @@ fn drawn_scenario_written_to_toml_replays_identically() {
 }
 
 #[test]
-fn shared_keys_draw_the_same_values_in_the_base_and_robustness_scenarios() {
+fn shared_keys_draw_the_same_values_in_the_base_robustness_and_mismatch_scenarios() {
     let base = egg_file();
     let rob: ScenarioFile = toml::from_str(ROBUSTNESS_TOML).unwrap();
+    let mis: ScenarioFile = toml::from_str(MISMATCH_TOML).unwrap();
     for i in 0..5 {
         let seed = run_seed(1, i);
-        let (a, b) = (draw(&base, seed).unwrap(), draw(&rob, seed).unwrap());
-        assert_eq!(a.obstacles, b.obstacles);
-        assert_eq!(a.operator, b.operator);
-        assert_eq!(a.trajectory, b.trajectory);
-        assert_eq!(a.robot.q0, b.robot.q0);
+        let (a, b, c) = (
+            draw(&base, seed).unwrap(),
+            draw(&rob, seed).unwrap(),
+            draw(&mis, seed).unwrap(),
+        );
+        for d in [&b, &c] {
+            assert_eq!(a.obstacles, d.obstacles);
+            assert_eq!(a.operator, d.operator);
+            assert_eq!(a.trajectory, d.trajectory);
+            assert_eq!(a.robot.q0, d.robot.q0);
+        }
         assert_eq!(a.sensors, Default::default());
-        assert_ne!(b.plant, a.plant);
+        // The robustness sweep draws only errors inside its declared bound: a bias and clamped
+        // noise, on the controller's own model.
+        assert_eq!(b.plant, a.plant);
+        assert_eq!((b.sensors.lowpass_hz, b.sensors.delay_steps), (0.0, 0));
+        let bound = b.controller.external_torque_error.values();
+        let noise = b.sensors.noise_bound.expect("the noise is clamped");
+        for (j, bias) in b.sensors.bias.values().iter().enumerate() {
+            assert!(
+                bias.abs() + noise <= bound[j],
+                "joint {j}: {bias} + {noise} > {}",
+                bound[j]
+            );
+        }
+        // The mismatch sweep draws the same bias and noise, plus what the bound does not cover.
+        assert_eq!(b.sensors.bias, c.sensors.bias);
+        assert_eq!(b.sensors.noise_std, c.sensors.noise_std);
+        assert_ne!(c.plant, a.plant);
     }
 }
 

@@ -6,7 +6,9 @@
 //! `[sweep]` key (the key's fixed stream number, [`rand_chacha::ChaCha8Rng::set_stream`]), so
 //! adding or removing a key does not change the values drawn for the others: the robustness sweep
 //! (`scenarios/egg_robustness.toml`) draws the same geometry, operator and impulses as the base
-//! sweep for the same seed, and only adds sensing errors and plant mismatch. The draw is applied
+//! sweep for the same seed and only adds errors of the estimate inside its declared bound; the
+//! mismatch sweep (`scenarios/egg_mismatch.toml`) adds the same errors plus a low-pass, a delay and
+//! plant mismatch. The draw is applied
 //! to a clone of the [`ScenarioFile`] ([`draw`]), so a drawn run is an ordinary scenario: its
 //! `seed` is `seed_i` (the sensor-noise stream), its `[sweep]` table is removed, and
 //! `toml::to_string` writes it back for `safeteach simulate drawn.toml` to replay exactly.
