@@ -12,7 +12,7 @@
 
 use nalgebra::Vector3;
 use safeteach::{Obstacle, StepStatus};
-use safeteach_dynamics::{forward_kinematics, gravity, Data};
+use safeteach_dynamics::{forward_kinematics, gravity, tool_jacobian, Data};
 mod common;
 use common::egg_edited_run;
 use safeteach_sim::run::RunResult;
@@ -20,10 +20,16 @@ use safeteach_sim::scenario::Scenario;
 use safeteach_sim::summary::passivity;
 use safeteach_sim::truth::SAFE_TOLERANCE_M;
 
-/// The acceptance checks of this file's documentation (the passive verdict only with `passive`);
-/// returns the closest approach (m) and the
-/// largest torque rate (Nm/s) for the report.
-fn assert_acceptance(name: &str, sc: &Scenario, r: &RunResult, passive: bool) -> (f64, f64) {
+/// The acceptance checks of this file's documentation (the distance only with `safe`, the
+/// passive verdict only with `passive`); returns the closest approach (m) and the largest
+/// torque rate (Nm/s) for the report.
+fn assert_acceptance(
+    name: &str,
+    sc: &Scenario,
+    r: &RunResult,
+    safe: bool,
+    passive: bool,
+) -> (f64, f64) {
     let m = &sc.model;
     let lim = m.limits();
     let mut d = Data::new(m);
@@ -77,7 +83,7 @@ fn assert_acceptance(name: &str, sc: &Scenario, r: &RunResult, passive: bool) ->
             let margin = (rho - Vector3::from(sp.center)).norm() - sp.safety_distance;
             closest = closest.min(margin);
             assert!(
-                margin >= -SAFE_TOLERANCE_M,
+                !safe || margin >= -SAFE_TOLERANCE_M,
                 "{name}: tool {:.2} mm inside D_s at t = {t}",
                 -margin * 1e3
             );
@@ -100,7 +106,7 @@ fn assert_acceptance(name: &str, sc: &Scenario, r: &RunResult, passive: bool) ->
 #[test]
 fn an_abrupt_strong_push_keeps_every_limit() {
     let (sc, r) = egg_edited_run(&[("ramp = 0.2", "ramp = 0.002")], "abrupt-push");
-    let (_, rate) = assert_acceptance("abrupt push", &sc, &r, true);
+    let (_, rate) = assert_acceptance("abrupt push", &sc, &r, true, true);
     // The rate rows did work: the grasp needs more than the rate limit allows in one step.
     assert!(
         rate > 900.0,
@@ -108,22 +114,76 @@ fn an_abrupt_strong_push_keeps_every_limit() {
     );
 }
 
-/// A stiffer, stronger and faster hand: 120 N through a 1500 N/m spring, rising within 1 ms.
-/// BUG (open, docs/findings.md "Force steps faster than the torque rate"): the tool ends
-/// 1.84 mm inside D_s at t = 2.557 s: no command within 1000 Nm/s can build the counter-torque
-/// of such a step in time, and the barrier (31) has no margin for a force it cannot foresee.
+/// The largest force (N) toward the centre of obstacle 0 that the arm can hold statically at
+/// `q` within its effort limits: the hand's force `F = −f n` (n from the centre to the tool) is
+/// held by `τ = G(q) + f J_linᵀ n`, so `f ≤ (τ_max,j − sign(c_j) G_j) / |c_j|` for every joint
+/// with `c = J_linᵀ n`. Dynamics only add to what the joints must deliver.
+fn holding_capacity(sc: &Scenario, q: &nalgebra::SVector<f64, 6>) -> f64 {
+    let m = &sc.model;
+    let mut d = Data::new(m);
+    forward_kinematics(m, &mut d, q);
+    gravity(m, &mut d);
+    tool_jacobian(m, &mut d);
+    let Obstacle::Sphere(sp) = &sc.obstacles[0];
+    let n = (d.o_t_ee.translation.vector - Vector3::from(sp.center)).normalize();
+    let c = d.jacobian.fixed_rows::<3>(0).transpose() * n;
+    (0..6)
+        .filter(|&j| c[j].abs() > 1e-9)
+        .map(|j| (m.limits().effort[j] - c[j].signum() * d.gravity[j]) / c[j].abs())
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// A stiffer and faster hand: 1500 N/m (instead of 400), its force rising within 1 ms, up to
+/// 55 N, below the 69 N that the arm can hold toward the egg at the start pose (the 12 Nm of
+/// joint 5 on a 0.21 m lever, helped by gravity; `holding_capacity`). Every check holds,
+/// passivity included.
 #[test]
-#[ignore = "open: a 120 N force step within 1 ms ends 1.84 mm inside D_s"]
-fn a_stiff_abrupt_hand_keeps_every_limit() {
+fn a_stiff_abrupt_hand_within_the_arms_strength_keeps_every_limit() {
+    let (sc, r) = egg_edited_run(
+        &[
+            ("ramp = 0.2", "ramp = 0.001"),
+            ("stiffness = 400.0", "stiffness = 1500.0"),
+            ("force_limit = 80.0", "force_limit = 55.0"),
+        ],
+        "stiff-hand",
+    );
+    let cap = holding_capacity(&sc, &sc.q0);
+    assert!(cap > 55.0, "the premise: the arm holds {cap:.1} N");
+    let (_, rate) = assert_acceptance("stiff abrupt hand", &sc, &r, true, true);
+    assert!(
+        rate > 900.0,
+        "the step never reached the rate limit ({rate} Nm/s)"
+    );
+}
+
+/// The same hand at 120 N, more than the arm can hold toward the egg where the push begins
+/// (`holding_capacity` at the grasp, 67 N) and through most of the push (59–118 N, sampled every
+/// 100 ms): no command within the effort limits resists it, so nothing guarantees the distance,
+/// and none is asserted (the tool reaches 21.3 mm inside `D_s`; docs/findings.md "Forces beyond
+/// the arm's strength"). Every limit of the robot still holds and nothing faults.
+#[test]
+fn a_push_beyond_the_arms_strength_keeps_every_limit_of_the_robot() {
     let (sc, r) = egg_edited_run(
         &[
             ("ramp = 0.2", "ramp = 0.001"),
             ("stiffness = 400.0", "stiffness = 1500.0"),
             ("force_limit = 80.0", "force_limit = 120.0"),
         ],
-        "stiff-hand",
+        "strong-hand",
     );
-    assert_acceptance("stiff abrupt hand", &sc, &r, true);
+    let grasp = sc.file.operator.hand.as_ref().expect("a hand").grasp;
+    let at_grasp = r
+        .samples
+        .iter()
+        .find(|s| s.record.time >= grasp)
+        .expect("the run reaches the grasp");
+    let cap = holding_capacity(&sc, &at_grasp.q);
+    println!("the arm can hold {cap:.1} N toward the egg at the grasp");
+    assert!(
+        cap < 120.0,
+        "the premise: the arm holds {cap:.1} N at the grasp"
+    );
+    assert_acceptance("push beyond the arm's strength", &sc, &r, false, false);
 }
 
 fn reference(end: &str, name: &str) -> (Scenario, RunResult) {
@@ -157,7 +217,7 @@ fn references_toward_the_joint_limits_keep_every_limit() {
         ),
     ] {
         let (sc, r) = reference(end, name);
-        assert_acceptance(name, &sc, &r, true);
+        assert_acceptance(name, &sc, &r, true, true);
         // The limit rows were what held it: some joint came within its braking distance.
         let held = r
             .samples
@@ -184,7 +244,7 @@ fn beyond_reach() -> (Scenario, RunResult) {
 #[test]
 fn a_reference_beyond_reach_keeps_every_limit() {
     let (sc, r) = beyond_reach();
-    assert_acceptance("reference beyond reach", &sc, &r, false);
+    assert_acceptance("reference beyond reach", &sc, &r, true, false);
     assert!(
         r.samples.iter().any(|s| s.record.joint_rows_active > 0),
         "no joint-limit row was ever active"
@@ -199,7 +259,7 @@ fn a_reference_beyond_reach_keeps_every_limit() {
 #[ignore = "open: torque saturation at the stretched-arm singularity drains the tank"]
 fn a_reference_beyond_reach_stays_passive() {
     let (sc, r) = beyond_reach();
-    assert_acceptance("reference beyond reach", &sc, &r, true);
+    assert_acceptance("reference beyond reach", &sc, &r, true, true);
 }
 
 fn estimate_error() -> (Scenario, RunResult) {
@@ -218,16 +278,15 @@ fn estimate_error() -> (Scenario, RunResult) {
 #[test]
 fn an_estimate_error_inside_the_declared_bound_keeps_every_limit() {
     let (sc, r) = estimate_error();
-    assert_acceptance("estimate error", &sc, &r, false);
+    assert_acceptance("estimate error", &sc, &r, true, false);
 }
 
-/// BUG (open, docs/findings.md "The robust margin and the tank"): the same run is not passive:
-/// the tightened rows correct the command from the start and push the arm away against the
-/// operator, and the 5 J tank runs dry at t = 2.679 s (896 `tank_limit` steps). Without the
-/// declared bound the run is passive (min tank 0.28 J).
+/// The same run is passive: the margin is charged in full only near the boundary and fades
+/// above it (`robust_gamma`, docs/math.md "Robust margin for the external-torque estimate");
+/// charged everywhere (`robust_gamma = 0`), its corrections pushed the arm away against the
+/// operator from the start and emptied the 5 J tank at t = 2.679 s (896 `tank_limit` steps).
 #[test]
-#[ignore = "open: the robust margin's corrections drain the 5 J tank"]
 fn an_estimate_error_inside_the_declared_bound_stays_passive() {
     let (sc, r) = estimate_error();
-    assert_acceptance("estimate error", &sc, &r, true);
+    assert_acceptance("estimate error", &sc, &r, true, true);
 }
