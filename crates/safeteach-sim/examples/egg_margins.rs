@@ -51,6 +51,7 @@ fn main() {
                 safeteach::Obstacle::Sphere(s) => {
                     (nalgebra::Vector3::from(s.center), s.safety_distance)
                 }
+                other => panic!("the egg is a sphere, not {other:?}"),
             })
             .unwrap();
         let margins: Vec<f64> = r

@@ -12,7 +12,7 @@
 use crate::figures::{write_figures, FigureData, FigureError};
 use crate::report::write_report;
 use nalgebra::Vector3;
-use safeteach::{ControllerError, Obstacle, MAX_OBSTACLES};
+use safeteach::{ControllerError, MAX_OBSTACLES};
 use std::path::{Path, PathBuf};
 
 pub use crate::log::{log_columns, write_log_csv};
@@ -70,15 +70,7 @@ pub fn figure_data(sim: &Simulation) -> FigureData {
         rho_un: (0..s.len())
             .map(|k| sim.unguided_tool.get(k).map_or(last_un, |t| arr(&t.rho)))
             .collect(),
-        obstacles: sim
-            .obstacles
-            .iter()
-            .take(m)
-            .map(|o| {
-                let Obstacle::Sphere(sp) = o;
-                (sp.center, sp.safety_distance)
-            })
-            .collect(),
+        obstacles: sim.obstacles.iter().take(m).copied().collect(),
         h: (0..m)
             .map(|i| sim.guided_tool.iter().map(|t| t.h[i]).collect())
             .collect(),

@@ -334,12 +334,13 @@ fn headline_table(h: &mut String, s: &Summary) {
 }
 
 fn obstacle_table(h: &mut String, s: &Summary) {
-    h.push_str("<table class=\"obstacles\">\n<thead><tr><th>obstacle</th><th>centre ρ<sub>o</sub> (m)</th><th>D<sub>s</sub> (mm)</th><th>closest ‖ρ − ρ<sub>o</sub>‖ − D<sub>s</sub> (mm)</th><th>at t (s)</th></tr></thead>\n<tbody>\n");
+    h.push_str("<table class=\"obstacles\">\n<thead><tr><th>obstacle</th><th>centre ρ<sub>o</sub> (m)</th><th>D<sub>s</sub> or radius (mm)</th><th>closest approach (mm)</th><th>at t (s)</th></tr></thead>\n<tbody>\n");
     for (i, o) in s.obstacles.iter().enumerate() {
         let c = o.center_m;
         let _ = writeln!(
             h,
-            "<tr><td>{i} (sphere)</td><td class=\"num\">({:.3}, {:.3}, {:.3})</td><td class=\"num\">{:.1}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>",
+            "<tr><td>{i} ({})</td><td class=\"num\">({:.3}, {:.3}, {:.3})</td><td class=\"num\">{:.1}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>",
+            o.shape.as_str(),
             c[0],
             c[1],
             c[2],

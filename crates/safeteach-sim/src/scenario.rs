@@ -6,7 +6,8 @@ use crate::operator::{ForceProfile, Hand, Operator};
 use crate::sensors::{SensorSettings, MAX_DELAY};
 use crate::trajectory::{Trajectory, Waypoint};
 use nalgebra::{UnitQuaternion, Vector3};
-use safeteach::{Obstacle, Settings, Sphere};
+use safeteach::barrier::shape::signed_distance;
+use safeteach::{Capsule, Cuboid, Obstacle, Plane, Settings, Sphere};
 use safeteach_dynamics::{
     forward_kinematics, panda, Body, Chain, Data, InertiaPolicy, JointVec, LoadOptions, Model,
 };
@@ -80,18 +81,80 @@ impl Default for RobotSpec {
     }
 }
 
-/// `[[obstacles]]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// `[[obstacles]]`: one forbidden region. Positions are in the base frame, or relative to the
+/// tool's start position with the `_from_start` names (base axes); give exactly one of each pair.
+///
+/// | `shape` | fields |
+/// |---|---|
+/// | `sphere` | `center` \| `center_from_start`, `radius` (`D_s` (25); `safety_distance` is its former name) |
+/// | `capsule` | `a` \| `a_from_start`, `b` \| `b_from_start`, `radius` |
+/// | `box` | `center` \| `center_from_start`, `half_extents`, `rotation = [roll, pitch, yaw]` (rad, `R = Rz·Ry·Rx`, default 0) |
+/// | `plane` | `point` \| `point_from_start`, `normal` (towards the free side; normalised on load) |
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
-    /// Only `sphere` for now.
+    /// `sphere`, `capsule`, `box` or `plane`.
     pub shape: String,
-    /// Centre (m, base frame).
+    /// Centre of a sphere or a box (m, base frame).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub center: Option<[f64; 3]>,
     /// Centre relative to the tool's start position (m, base axes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub center_from_start: Option<[f64; 3]>,
-    /// `D_s = r_rb + r_o` (m).
-    pub safety_distance: f64,
+    /// Radius of a sphere (its `D_s = r_rb + r_o` (25)) or a capsule (m).
+    #[serde(
+        default,
+        alias = "safety_distance",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub radius: Option<f64>,
+    /// One end of a capsule's axis (m, base frame).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a: Option<[f64; 3]>,
+    /// `a` relative to the tool's start position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_from_start: Option<[f64; 3]>,
+    /// The other end of a capsule's axis (m, base frame).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<[f64; 3]>,
+    /// `b` relative to the tool's start position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_from_start: Option<[f64; 3]>,
+    /// Half the edge lengths of a box along its own axes (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_extents: Option<[f64; 3]>,
+    /// A box's `[roll, pitch, yaw]` (rad): `R = Rz(yaw)·Ry(pitch)·Rx(roll)` maps its axes to the
+    /// base frame. Default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation: Option<[f64; 3]>,
+    /// A point on a plane (m, base frame).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point: Option<[f64; 3]>,
+    /// `point` relative to the tool's start position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point_from_start: Option<[f64; 3]>,
+    /// A plane's normal, towards the free side (any length > 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal: Option<[f64; 3]>,
+}
+
+impl ObstacleSpec {
+    /// Every position of the spec that a sweep's `obstacle_offset` moves (centre, axis ends,
+    /// the plane's point), whichever of the pair is given.
+    pub fn positions_mut(&mut self) -> impl Iterator<Item = &mut [f64; 3]> {
+        [
+            &mut self.center,
+            &mut self.center_from_start,
+            &mut self.a,
+            &mut self.a_from_start,
+            &mut self.b,
+            &mut self.b_from_start,
+            &mut self.point,
+            &mut self.point_from_start,
+        ]
+        .into_iter()
+        .filter_map(|p| p.as_mut())
+    }
 }
 
 /// A waypoint relative to the start pose.
@@ -305,6 +368,167 @@ fn finite(file: &str, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
             field: field.into(),
             reason: format!("must be finite, got {v:?}"),
         })
+    }
+}
+
+/// One `[[obstacles]]` entry as the controller's [`Obstacle`], every field checked: the error
+/// names `obstacles[i].<field>` and the value.
+fn resolve_obstacle(
+    src: &str,
+    i: usize,
+    o: &ObstacleSpec,
+    start: &Vector3<f64>,
+) -> Result<Obstacle, ScenarioError> {
+    let f = |n: &str| format!("obstacles[{i}].{n}");
+    let inv = |field: &str, reason: String| ScenarioError::Invalid {
+        file: src.into(),
+        field: field.into(),
+        reason,
+    };
+    // Which fields each shape takes; any other given field is an error.
+    let given: [(&str, bool); 11] = [
+        ("center", o.center.is_some()),
+        ("center_from_start", o.center_from_start.is_some()),
+        ("radius", o.radius.is_some()),
+        ("a", o.a.is_some()),
+        ("a_from_start", o.a_from_start.is_some()),
+        ("b", o.b.is_some()),
+        ("b_from_start", o.b_from_start.is_some()),
+        ("half_extents", o.half_extents.is_some()),
+        ("rotation", o.rotation.is_some()),
+        ("point", o.point.is_some()),
+        ("point_from_start", o.point_from_start.is_some()),
+    ];
+    let takes: &[&str] = match o.shape.as_str() {
+        "sphere" => &["center", "center_from_start", "radius"],
+        "capsule" => &["a", "a_from_start", "b", "b_from_start", "radius"],
+        "box" => &["center", "center_from_start", "half_extents", "rotation"],
+        "plane" => &["point", "point_from_start", "normal"],
+        other => {
+            return Err(inv(
+                &f("shape"),
+                format!("`{other}`: expected one of sphere, capsule, box, plane"),
+            ))
+        }
+    };
+    for (name, is) in given {
+        if is && !takes.contains(&name) {
+            return Err(inv(
+                &f(name),
+                format!(
+                    "does not apply to a {} (it takes {})",
+                    o.shape,
+                    takes.join(", ")
+                ),
+            ));
+        }
+    }
+    if o.normal.is_some() && o.shape != "plane" {
+        return Err(inv(
+            &f("normal"),
+            format!(
+                "does not apply to a {} (it takes {})",
+                o.shape,
+                takes.join(", ")
+            ),
+        ));
+    }
+    // A position given absolutely or relative to the start, exactly one of the two.
+    let pos = |name: &str, abs: Option<[f64; 3]>, rel: Option<[f64; 3]>| {
+        let p = match (abs, rel) {
+            (Some(c), None) => Vector3::from(c),
+            (None, Some(c)) => start + Vector3::from(c),
+            _ => {
+                return Err(inv(
+                    &f(name),
+                    format!("give exactly one of `{name}` and `{name}_from_start`"),
+                ))
+            }
+        };
+        finite(src, &f(name), p.as_slice())?;
+        Ok(p)
+    };
+    let positive = |name: &str, v: Option<f64>| match v {
+        Some(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Some(x) => Err(inv(&f(name), format!("must be finite and > 0, got {x}"))),
+        None => Err(inv(&f(name), format!("a {} needs `{name}`", o.shape))),
+    };
+    Ok(match o.shape.as_str() {
+        "sphere" => Obstacle::Sphere(Sphere {
+            center: pos("center", o.center, o.center_from_start)?.into(),
+            safety_distance: positive("radius", o.radius)?,
+        }),
+        "capsule" => {
+            let a = pos("a", o.a, o.a_from_start)?;
+            let b = pos("b", o.b, o.b_from_start)?;
+            if (b - a).norm() <= 1e-9 {
+                return Err(inv(
+                    &f("b"),
+                    format!(
+                        "equals `a` ({:?}): a capsule of zero length is a sphere; use shape = \"sphere\"",
+                        <[f64; 3]>::from(a)
+                    ),
+                ));
+            }
+            Obstacle::Capsule(Capsule {
+                a: a.into(),
+                b: b.into(),
+                radius: positive("radius", o.radius)?,
+            })
+        }
+        "box" => {
+            let center = pos("center", o.center, o.center_from_start)?;
+            let e = o
+                .half_extents
+                .ok_or_else(|| inv(&f("half_extents"), "a box needs `half_extents`".into()))?;
+            if !e.iter().all(|x| x.is_finite() && *x > 0.0) {
+                return Err(inv(
+                    &f("half_extents"),
+                    format!("each must be finite and > 0, got {e:?}"),
+                ));
+            }
+            let rotation = o.rotation.unwrap_or([0.0; 3]);
+            finite(src, &f("rotation"), &rotation)?;
+            Obstacle::Cuboid(Cuboid {
+                center: center.into(),
+                half_extents: e,
+                rotation,
+            })
+        }
+        _ => {
+            let point = pos("point", o.point, o.point_from_start)?;
+            let n = o
+                .normal
+                .ok_or_else(|| inv(&f("normal"), "a plane needs `normal`".into()))?;
+            finite(src, &f("normal"), &n)?;
+            let len = Vector3::from(n).norm();
+            if len.is_nan() || len <= 1e-12 {
+                return Err(inv(&f("normal"), format!("must be non-zero, got {n:?}")));
+            }
+            Obstacle::Plane(Plane {
+                point: point.into(),
+                normal: (Vector3::from(n) / len).into(),
+            })
+        }
+    })
+}
+
+/// The point of an obstacle that an operator's `target = { obstacle = i }` aims at: a sphere's
+/// or a box's centre, the point of a capsule's axis closest to `from`, and the foot of `from`
+/// on a plane.
+pub fn target_point(o: &Obstacle, from: &Vector3<f64>) -> Vector3<f64> {
+    match o {
+        Obstacle::Sphere(s) => Vector3::from(s.center),
+        Obstacle::Cuboid(b) => Vector3::from(b.center),
+        Obstacle::Capsule(c) => {
+            let a = Vector3::from(c.a);
+            let ab = Vector3::from(c.b) - a;
+            a + ab * ((from - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+        }
+        Obstacle::Plane(p) => {
+            let n = Vector3::from(p.normal);
+            from - n * n.dot(&(from - Vector3::from(p.point)))
+        }
     }
 }
 
@@ -564,38 +788,24 @@ impl Scenario {
         }
         let mut obstacles = Vec::new();
         for (i, o) in file.obstacles.iter().enumerate() {
-            let f = |n: &str| format!("obstacles[{i}].{n}");
-            if o.shape != "sphere" {
-                return Err(inv(
-                    &f("shape"),
-                    format!("`{}`: only `sphere` is supported", o.shape),
-                ));
+            let ob = resolve_obstacle(&src, i, o, &start_position)?;
+            let sd = signed_distance(&ob, &start_position);
+            if sd.phi <= 0.0 && !file.allow_unsafe_start {
+                let what = match ob {
+                    Obstacle::Sphere(s) => format!(
+                        "tool {:.4} m from its centre, D_s = {} m",
+                        sd.distance, s.safety_distance
+                    ),
+                    _ => format!("signed distance {:.4} m", sd.phi),
+                };
+                let field = match ob {
+                    Obstacle::Sphere(_) | Obstacle::Cuboid(_) => "center",
+                    Obstacle::Capsule(_) => "a",
+                    Obstacle::Plane(_) => "point",
+                };
+                return Err(inv(&format!("obstacles[{i}].{field}"), format!("the obstacle contains the start pose ({what}); set allow_unsafe_start = true to test recovery")));
             }
-            let center = match (o.center, o.center_from_start) {
-                (Some(c), None) => Vector3::from(c),
-                (None, Some(c)) => start_position + Vector3::from(c),
-                _ => {
-                    return Err(inv(
-                        &f("center"),
-                        "give exactly one of `center` and `center_from_start`".into(),
-                    ))
-                }
-            };
-            finite(&src, &f("center"), center.as_slice())?;
-            if !(o.safety_distance.is_finite() && o.safety_distance > 0.0) {
-                return Err(inv(
-                    &f("safety_distance"),
-                    format!("must be > 0, got {}", o.safety_distance),
-                ));
-            }
-            let dist = (start_position - center).norm();
-            if dist <= o.safety_distance && !file.allow_unsafe_start {
-                return Err(inv(&f("center"), format!("the obstacle contains the start pose (tool {dist:.4} m from its centre, D_s = {} m); set allow_unsafe_start = true to test recovery", o.safety_distance)));
-            }
-            obstacles.push(Obstacle::Sphere(Sphere {
-                center: center.into(),
-                safety_distance: o.safety_distance,
-            }));
+            obstacles.push(ob);
         }
         // Trajectory.
         let mut waypoints = Vec::new();
@@ -668,7 +878,7 @@ impl Scenario {
                 finite(&src, &f("target.velocity"), &h.target.velocity)?;
                 let anchor = match (h.target.obstacle, h.target.from_start) {
                     (Some(i), None) => match obstacles.get(i) {
-                        Some(Obstacle::Sphere(s)) => Vector3::from(s.center),
+                        Some(o) => target_point(o, &start_position),
                         None => {
                             return Err(inv(
                                 &f("target.obstacle"),

@@ -45,6 +45,34 @@ pub struct ScenarioInfo {
 pub enum Shape {
     /// A sphere of radius `D_s` around a centre.
     Sphere,
+    /// A half-space.
+    Plane,
+    /// A capsule.
+    Capsule,
+    /// A box.
+    Box,
+}
+
+impl Shape {
+    /// The shape of `o`.
+    pub fn of(o: &Obstacle) -> Self {
+        match o {
+            Obstacle::Sphere(_) => Shape::Sphere,
+            Obstacle::Plane(_) => Shape::Plane,
+            Obstacle::Capsule(_) => Shape::Capsule,
+            Obstacle::Cuboid(_) => Shape::Box,
+        }
+    }
+
+    /// Its name in scenario files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Shape::Sphere => "sphere",
+            Shape::Plane => "plane",
+            Shape::Capsule => "capsule",
+            Shape::Box => "box",
+        }
+    }
 }
 
 /// The smallest margin `‖Δρ‖ − D_s` and when (flattened into its parent's keys).
@@ -70,10 +98,16 @@ impl MinMargin {
 pub struct ObstacleSummary {
     /// Its shape.
     pub shape: Shape,
-    /// Centre `ρ_o` (m, base frame).
+    /// Centre `ρ_o` (m, base frame): of a sphere or a box; the middle of a capsule's axis; a
+    /// plane's point.
     pub center_m: [f64; 3],
-    /// Safety distance `D_s` (25) (m).
+    /// Safety distance `D_s` (25) (m) of a sphere; a capsule's radius; 0 for a plane or a box
+    /// (the barrier keeps the tool outside the region itself).
     pub safety_distance_m: f64,
+    /// The whole obstacle as the controller has it (the scenario's fields, resolved); absent in
+    /// summaries written before obstacles had other shapes than spheres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geometry: Option<Obstacle>,
     /// Closest approach of the guided run to this obstacle.
     #[serde(flatten)]
     pub closest: MinMargin,
@@ -385,11 +419,19 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         .iter()
         .enumerate()
         .map(|(i, o)| {
-            let Obstacle::Sphere(sp) = o;
+            let (center_m, safety_distance_m) = match o {
+                Obstacle::Sphere(sp) => (sp.center, sp.safety_distance),
+                Obstacle::Capsule(c) => {
+                    (std::array::from_fn(|k| 0.5 * (c.a[k] + c.b[k])), c.radius)
+                }
+                Obstacle::Cuboid(b) => (b.center, 0.0),
+                Obstacle::Plane(p) => (p.point, 0.0),
+            };
             ObstacleSummary {
-                shape: Shape::Sphere,
-                center_m: sp.center,
-                safety_distance_m: sp.safety_distance,
+                shape: Shape::of(o),
+                center_m,
+                safety_distance_m,
+                geometry: Some(*o),
                 closest: MinMargin::of(truth.closest_per_obstacle.get(i).copied()),
             }
         })
@@ -572,8 +614,7 @@ target = { obstacle = 0 }
         let sc = Scenario::from_str(SHORT, "short.toml", None).unwrap();
         let mut sim = simulate(&sc, |_| {}).unwrap();
         // An intrusion of 2 mm at step 300 and a tank_limit flag at step 200.
-        let Obstacle::Sphere(sp) = sim.obstacles[0];
-        sim.guided_tool[300].distance[0] = sp.safety_distance - 0.002;
+        sim.guided_tool[300].margin[0] = -0.002;
         sim.guided.samples[200]
             .record
             .flags
@@ -638,6 +679,34 @@ target = { obstacle = 0 }
         v.qp_time_ns = Percentiles::of(vec![0; 3]);
         v.step_time_ns = Percentiles::of(Vec::new());
         keys(&v.to_json().unwrap(), "", &mut found);
+        // The keys of every obstacle shape.
+        let sc = Scenario::from_str(SHAPES, "shapes.toml", None).unwrap();
+        let sim = simulate(&sc, |_| {}).unwrap();
+        keys(&summary(&sim, &sc).to_json().unwrap(), "", &mut found);
         assert_eq!(found, documented_keys());
     }
+
+    /// One obstacle of each shape around the default start pose.
+    pub(crate) const SHAPES: &str = r#"
+name = "shapes"
+duration = 0.3
+[[obstacles]]
+shape = "sphere"
+center_from_start = [0.0, 0.1, 0.0]
+radius = 0.05
+[[obstacles]]
+shape = "capsule"
+a_from_start = [0.1, -0.1, -0.1]
+b_from_start = [0.1, 0.1, -0.1]
+radius = 0.03
+[[obstacles]]
+shape = "box"
+center_from_start = [-0.2, 0.0, 0.0]
+half_extents = [0.05, 0.1, 0.1]
+rotation = [0.0, 0.0, 0.3]
+[[obstacles]]
+shape = "plane"
+point_from_start = [0.0, 0.0, -0.3]
+normal = [0.0, 0.0, 2.0]
+"#;
 }

@@ -20,6 +20,7 @@
 use crate::run::{RunResult, Sample};
 use crate::scenario::Scenario;
 use nalgebra::Vector3;
+use safeteach::barrier::shape::{shape_values, signed_distance};
 use safeteach::barrier::sphere::barrier_value;
 use safeteach::{Obstacle, StepStatus, MAX_OBSTACLES};
 use safeteach_dynamics::{forward_kinematics_velocity, Data, Model};
@@ -37,17 +38,17 @@ pub struct ToolState {
     pub rho: Vector3<f64>,
     /// Tool linear velocity `v` (m/s, base frame).
     pub v: Vector3<f64>,
-    /// `‖ρ − ρ_o‖` per obstacle (m); entries past the number of obstacles are 0.
+    /// The distance per obstacle that the log keeps (m): `‖ρ − ρ_o‖` to a sphere's centre, to a
+    /// capsule's axis, the signed distance to a plane or a box
+    /// ([`safeteach::barrier::shape::SignedDistance::distance`]); entries past the number of
+    /// obstacles are 0.
     pub distance: [f64; MAX_OBSTACLES],
+    /// The margin per obstacle (m): the signed distance of the tool to the forbidden region
+    /// (`‖ρ − ρ_o‖ − D_s` for a sphere); negative inside. Entries past the number of obstacles
+    /// are 0.
+    pub margin: [f64; MAX_OBSTACLES],
     /// `h` (31) per obstacle (m/s); entries past the number of obstacles are 0.
     pub h: [f64; MAX_OBSTACLES],
-}
-
-/// The safety distance `D_s` (25) of an obstacle (m).
-pub fn safety_distance(o: &Obstacle) -> f64 {
-    match o {
-        Obstacle::Sphere(s) => s.safety_distance,
-    }
 }
 
 /// The true tool state of every sample: forward kinematics of `model` (the plant's) at the
@@ -71,12 +72,17 @@ pub fn tool_states(
                 rho,
                 v,
                 distance: [0.0; MAX_OBSTACLES],
+                margin: [0.0; MAX_OBSTACLES],
                 h: [0.0; MAX_OBSTACLES],
             };
             for (i, o) in obstacles.iter().enumerate().take(MAX_OBSTACLES) {
-                let Obstacle::Sphere(sp) = o;
-                st.distance[i] = (rho - Vector3::from(sp.center)).norm();
-                st.h[i] = barrier_value(sp, a_br, &rho, &v);
+                let sd = signed_distance(o, &rho);
+                st.distance[i] = sd.distance;
+                st.margin[i] = sd.phi;
+                st.h[i] = match o {
+                    Obstacle::Sphere(sp) => barrier_value(sp, a_br, &rho, &v),
+                    other => shape_values(other, 0.0, a_br, &rho, &v).0,
+                };
             }
             st
         })
@@ -205,9 +211,9 @@ impl RunTruth {
         let mut per: Vec<Option<Approach>> = vec![None; m];
         for (k, (t, s)) in tools.iter().zip(samples).enumerate() {
             let time_s = s.record.time;
-            for (i, o) in obstacles.iter().enumerate().take(m) {
+            for (i, best) in per.iter_mut().enumerate() {
                 let a = Approach {
-                    margin_m: t.distance[i] - safety_distance(o),
+                    margin_m: t.margin[i],
                     step: k,
                     time_s,
                     obstacle: i,
@@ -215,8 +221,8 @@ impl RunTruth {
                 if worse(a.margin_m, truth.closest.map(|c| c.margin_m)) {
                     truth.closest = Some(a);
                 }
-                if worse(a.margin_m, per[i].map(|c| c.margin_m)) {
-                    per[i] = Some(a);
+                if worse(a.margin_m, best.map(|c| c.margin_m)) {
+                    *best = Some(a);
                 }
                 if worse(t.h[i], truth.min_h.map(|b| b.h)) {
                     truth.min_h = Some(BarrierAt {
@@ -230,7 +236,7 @@ impl RunTruth {
                     truth.first_intrusion = Some(a);
                 }
                 if truth.first_non_finite_state.is_none()
-                    && !(t.distance[i].is_finite() && t.h[i].is_finite())
+                    && !(t.margin[i].is_finite() && t.h[i].is_finite())
                 {
                     truth.first_non_finite_state = Some(at(k));
                 }
@@ -420,13 +426,16 @@ mod tests {
         d.iter()
             .map(|&x| {
                 let mut distance = [0.0; MAX_OBSTACLES];
+                let mut margin = [0.0; MAX_OBSTACLES];
                 let mut h = [0.0; MAX_OBSTACLES];
                 distance[0] = x;
+                margin[0] = x - DS;
                 h[0] = 1.0;
                 ToolState {
                     rho: Vector3::zeros(),
                     v: Vector3::zeros(),
                     distance,
+                    margin,
                     h,
                 }
             })

@@ -21,6 +21,7 @@ const EPS_H: f64 = (10.0 + 13.0) * 1e-3;
 fn sphere(sc: &Scenario) -> (Vector3<f64>, f64) {
     match sc.obstacles[0] {
         Obstacle::Sphere(s) => (Vector3::from(s.center), s.safety_distance),
+        other => panic!("the egg is a sphere, not {other:?}"),
     }
 }
 

@@ -2,6 +2,7 @@
 //! pulls the tool towards a sphere, it slides along the D_s sphere, h dips towards 0 and the stiffness
 //! rises while the constraint is active.
 
+use safeteach::{Capsule, Cuboid, Obstacle, Plane, Sphere};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -151,7 +152,10 @@ fn synthetic(n: usize) -> FigureData {
         t,
         rho,
         rho_un,
-        obstacles: vec![(CENTRE, DS)],
+        obstacles: vec![Obstacle::Sphere(Sphere {
+            center: CENTRE,
+            safety_distance: DS,
+        })],
         h: vec![h0],
         fext,
         k_diag,
@@ -373,7 +377,15 @@ fn inconsistent_data_names_the_field() {
         ("h[0]", Box::new(|d| d.h[0][7] = f64::NAN)),
         ("rho", Box::new(|d| d.rho[3][1] = f64::INFINITY)),
         ("t", Box::new(|d| d.t[10] = -1.0)),
-        ("obstacles[0]", Box::new(|d| d.obstacles[0].1 = 0.0)),
+        (
+            "obstacles[0]",
+            Box::new(|d| {
+                d.obstacles[0] = Obstacle::Sphere(Sphere {
+                    center: CENTRE,
+                    safety_distance: 0.0,
+                })
+            }),
+        ),
         (
             "active_intervals[0]",
             Box::new(|d| d.active_intervals = vec![[2.0, 1.0]]),
@@ -424,7 +436,10 @@ fn tiny_and_flat_data_still_draw() {
     assert_eq!(png_size(&files[0]), FIG2_SIZE);
     // Two obstacles and seven joints.
     let mut d = synthetic(800);
-    d.obstacles.push(([0.3, 0.3, 0.5], 0.08));
+    d.obstacles.push(Obstacle::Sphere(Sphere {
+        center: [0.3, 0.3, 0.5],
+        safety_distance: 0.08,
+    }));
     d.h.push(d.h[0].iter().map(|h| h + 0.5).collect());
     d.tau.push(vec![1.0; 800]);
     d.tau_un.push(vec![1.5; 800]);
@@ -433,4 +448,43 @@ fn tiny_and_flat_data_still_draw() {
     assert!(s.contains("h, obstacle 2"));
     let s = std::fs::read_to_string(&files[7]).unwrap();
     assert!(s.contains("joint 7"));
+}
+
+/// Fig. 2 draws every shape: a sphere, a capsule, a box and a plane together (3-D wireframes,
+/// projections, the signed distance to each over time).
+#[test]
+fn every_obstacle_shape_is_drawn() {
+    let mut d = synthetic(800);
+    d.obstacles.push(Obstacle::Capsule(Capsule {
+        a: [0.2, -0.1, 0.3],
+        b: [0.2, 0.2, 0.3],
+        radius: 0.03,
+    }));
+    d.obstacles.push(Obstacle::Cuboid(Cuboid {
+        center: [0.5, 0.0, 0.2],
+        half_extents: [0.05, 0.1, 0.05],
+        rotation: [0.0, 0.0, 0.4],
+    }));
+    d.obstacles.push(Obstacle::Plane(Plane {
+        point: [0.0, 0.0, 0.05],
+        normal: [0.0, 0.0, 1.0],
+    }));
+    for _ in 0..3 {
+        d.h.push(d.h[0].iter().map(|h| h + 0.3).collect());
+    }
+    let dir = out_dir("shapes");
+    let files = write_figures(&d, &dir).unwrap();
+    assert_eq!(files.len(), 8);
+    assert_eq!(png_size(&files[0]), FIG2_SIZE);
+    let svg = std::fs::read_to_string(
+        files
+            .iter()
+            .find(|f| f.extension().is_some_and(|e| e == "svg"))
+            .unwrap(),
+    )
+    .unwrap();
+    assert!(
+        svg.contains("signed distance to each obstacle"),
+        "the distance panel names the shapes"
+    );
 }

@@ -11,6 +11,7 @@
 //! - the passive verdict (`summary::passivity`: the tank never below `δ`, no `tank_limit`).
 
 use nalgebra::Vector3;
+use safeteach::barrier::shape::signed_distance;
 use safeteach::{Obstacle, StepStatus};
 use safeteach_dynamics::{forward_kinematics, gravity, tool_jacobian, Data};
 mod common;
@@ -79,8 +80,8 @@ fn assert_acceptance(
         }
         let rho = d.o_t_ee.translation.vector;
         for o in &sc.obstacles {
-            let Obstacle::Sphere(sp) = o;
-            let margin = (rho - Vector3::from(sp.center)).norm() - sp.safety_distance;
+            // The signed distance to the region: ‖ρ − ρ_o‖ − D_s for a sphere.
+            let margin = signed_distance(o, &rho).phi;
             closest = closest.min(margin);
             assert!(
                 !safe || margin >= -SAFE_TOLERANCE_M,
@@ -124,7 +125,9 @@ fn holding_capacity(sc: &Scenario, q: &nalgebra::SVector<f64, 6>) -> f64 {
     forward_kinematics(m, &mut d, q);
     gravity(m, &mut d);
     tool_jacobian(m, &mut d);
-    let Obstacle::Sphere(sp) = &sc.obstacles[0];
+    let Obstacle::Sphere(sp) = &sc.obstacles[0] else {
+        panic!("the egg is a sphere")
+    };
     let n = (d.o_t_ee.translation.vector - Vector3::from(sp.center)).normalize();
     let c = d.jacobian.fixed_rows::<3>(0).transpose() * n;
     (0..6)

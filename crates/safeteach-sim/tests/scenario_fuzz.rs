@@ -181,7 +181,8 @@ fn full_schema() -> toml::Value {
         shape: "sphere".into(),
         center: Some([0.5, 0.2, 0.5]),
         center_from_start: Some([0.0, 0.2, 0.0]),
-        safety_distance: 0.05,
+        radius: Some(0.05),
+        ..Default::default()
     });
     f.trajectory.waypoints.push(WaypointSpec {
         time: 1.0,

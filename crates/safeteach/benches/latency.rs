@@ -101,6 +101,7 @@ fn main() {
     let (p_start, _) = tool_pose(&m, &q0());
     let target = match obstacle {
         Obstacle::Sphere(s) => p_start + (Vector3::from(s.center) - p_start) * 1.6,
+        other => unreachable!("the egg is a sphere, not {other:?}"),
     };
     let mut ctrl = Controller::new(m.clone(), Settings::default(), &[obstacle]).unwrap();
     let reference = hold_start();

@@ -130,7 +130,9 @@ fn bench(c: &mut Criterion) {
         ))
     });
     compute_control_terms(&m, &mut d, &q, &qd);
-    let Obstacle::Sphere(sphere) = near;
+    let Obstacle::Sphere(sphere) = near else {
+        unreachable!("the benchmark's obstacle is a sphere")
+    };
     let kd = Vec6::new(0.0, 60.0, 0.0, 0.1, 0.0, 0.0);
     let st = BarrierState::new(
         DynamicsForm::Exact,

@@ -29,6 +29,7 @@
 
 use crate::barrier::joint::JointLimitModel;
 use crate::barrier::robust::tighten;
+use crate::barrier::shape::{shape_row, shape_values};
 use crate::barrier::sphere::{barrier_values, sphere_row};
 use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
@@ -546,6 +547,7 @@ impl<const N: usize> Controller<N> {
         for (i, o) in self.obstacles.iter().enumerate() {
             let mut row = match o {
                 Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &bs),
+                other => shape_row(other, 0.0, s.a_br, s.gamma, s.z, s.form, &bs),
             };
             tighten(&mut row, &bs, &self.torque_error, s.robust_gamma);
             self.obstacle_dr[i] = row.vdot_coefficient;
@@ -920,6 +922,7 @@ impl<const N: usize> Controller<N> {
         for (i, o) in self.obstacles.iter().enumerate() {
             let (h, d, s) = match o {
                 Obstacle::Sphere(sp) => barrier_values(sp, a_br, &rho, &v),
+                other => shape_values(other, 0.0, a_br, &rho, &v),
             };
             rec.h[i] = h;
             rec.distance[i] = d;

@@ -42,8 +42,8 @@ pub use controller::{
 };
 pub use error::{ControllerError, UnknownName};
 pub use settings::{
-    DynamicsForm, LimitSettings, Obstacle, PerJoint, Settings, Sphere, TankSettings,
-    DEFAULT_ROBUST_GAMMA,
+    Capsule, Cuboid, DynamicsForm, LimitSettings, Obstacle, PerJoint, Plane, Settings, Sphere,
+    TankSettings, DEFAULT_ROBUST_GAMMA,
 };
 pub use status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};

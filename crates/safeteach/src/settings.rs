@@ -456,7 +456,8 @@ impl Settings {
 pub struct Sphere {
     /// Centre `ρ_o` (m, base frame).
     pub center: [f64; 3],
-    /// `D_s` (m).
+    /// `D_s` (m); `radius` in files is the same field.
+    #[serde(alias = "radius")]
     pub safety_distance: f64,
 }
 
@@ -470,38 +471,139 @@ impl Sphere {
     }
 }
 
-/// A forbidden region. Only spheres so far; planes, boxes and capsules come later.
+/// A half-space bounded by a plane: the tool must stay on the side that `normal` points to.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plane {
+    /// A point on the plane (m, base frame).
+    pub point: [f64; 3],
+    /// The normal, towards the free side (any length > 0; normalised where it is used).
+    pub normal: [f64; 3],
+}
+
+/// A capsule: every point within `radius` of the segment from `a` to `b`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Capsule {
+    /// One end of the axis (m, base frame).
+    pub a: [f64; 3],
+    /// The other end (m, base frame); differs from `a`.
+    pub b: [f64; 3],
+    /// Radius (m), > 0.
+    pub radius: f64,
+}
+
+/// A box (cuboid), oriented: `R = Rz(yaw) Ry(pitch) Rx(roll)` maps its axes to the base frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cuboid {
+    /// Centre (m, base frame).
+    pub center: [f64; 3],
+    /// Half the edge lengths along the box's own axes (m), each > 0.
+    pub half_extents: [f64; 3],
+    /// `[roll, pitch, yaw]` (rad).
+    #[serde(default)]
+    pub rotation: [f64; 3],
+}
+
+impl Cuboid {
+    /// `R = Rz(yaw) Ry(pitch) Rx(roll)`: box axes to base frame.
+    pub fn rotation_matrix(&self) -> nalgebra::Matrix3<f64> {
+        let [r, p, y] = self.rotation;
+        *nalgebra::Rotation3::from_euler_angles(r, p, y).matrix()
+    }
+}
+
+/// A forbidden region: a sphere (the paper's), a plane, a capsule or a box
+/// (`barrier/sphere.rs`, `barrier/shape.rs`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "lowercase")]
 pub enum Obstacle {
     /// A sphere.
     Sphere(Sphere),
+    /// A half-space.
+    Plane(Plane),
+    /// A capsule.
+    Capsule(Capsule),
+    /// A box.
+    #[serde(rename = "box")]
+    Cuboid(Cuboid),
 }
 
 impl Obstacle {
     /// Checks the obstacle; `index` names it in the error.
     pub fn validate(&self, index: usize) -> Result<(), ControllerError> {
+        let err = |field: &'static str, value: String, reason: &'static str| {
+            Err(ControllerError::InvalidObstacle {
+                index,
+                field,
+                value,
+                reason,
+            })
+        };
+        let finite3 = |v: &[f64; 3]| v.iter().all(|c| c.is_finite());
         match self {
             Obstacle::Sphere(s) => {
-                if !s.center.iter().all(|c| c.is_finite()) {
-                    return Err(ControllerError::InvalidObstacle {
-                        index,
-                        field: "center",
-                        value: format!("{:?}", s.center),
-                        reason: "must be finite",
-                    });
+                if !finite3(&s.center) {
+                    return err("center", format!("{:?}", s.center), "must be finite");
                 }
                 if !(s.safety_distance.is_finite() && s.safety_distance > 0.0) {
-                    return Err(ControllerError::InvalidObstacle {
-                        index,
-                        field: "safety_distance",
-                        value: s.safety_distance.to_string(),
-                        reason: "must be finite and > 0",
-                    });
+                    return err(
+                        "safety_distance",
+                        s.safety_distance.to_string(),
+                        "must be finite and > 0",
+                    );
                 }
-                Ok(())
+            }
+            Obstacle::Plane(p) => {
+                if !finite3(&p.point) {
+                    return err("point", format!("{:?}", p.point), "must be finite");
+                }
+                let n = nalgebra::Vector3::from(p.normal).norm();
+                if !(finite3(&p.normal) && n.is_finite() && n > 1e-12) {
+                    return err(
+                        "normal",
+                        format!("{:?}", p.normal),
+                        "must be finite and non-zero",
+                    );
+                }
+            }
+            Obstacle::Capsule(c) => {
+                if !finite3(&c.a) {
+                    return err("a", format!("{:?}", c.a), "must be finite");
+                }
+                if !finite3(&c.b) {
+                    return err("b", format!("{:?}", c.b), "must be finite");
+                }
+                let len = (nalgebra::Vector3::from(c.b) - nalgebra::Vector3::from(c.a)).norm();
+                if len.is_nan() || len <= 1e-9 {
+                    return err(
+                        "b",
+                        format!("{:?}", c.b),
+                        "must differ from `a` (a capsule of zero length is a sphere)",
+                    );
+                }
+                if !(c.radius.is_finite() && c.radius > 0.0) {
+                    return err("radius", c.radius.to_string(), "must be finite and > 0");
+                }
+            }
+            Obstacle::Cuboid(b) => {
+                if !finite3(&b.center) {
+                    return err("center", format!("{:?}", b.center), "must be finite");
+                }
+                if !b.half_extents.iter().all(|e| e.is_finite() && *e > 0.0) {
+                    return err(
+                        "half_extents",
+                        format!("{:?}", b.half_extents),
+                        "each must be finite and > 0",
+                    );
+                }
+                if !finite3(&b.rotation) {
+                    return err("rotation", format!("{:?}", b.rotation), "must be finite");
+                }
             }
         }
+        Ok(())
     }
 }
 

@@ -332,6 +332,7 @@ fn hdot_along_dynamics(
 fn sphere_of(o: &Obstacle) -> Sphere {
     match o {
         Obstacle::Sphere(s) => *s,
+        other => panic!("these property tests draw spheres, not {other:?}"),
     }
 }
 

@@ -1,8 +1,8 @@
 //! Fig. 2: the 3D path ρ(t) and the unperturbed ρ_un(t) with the D_s sphere of each obstacle as a
 //! wireframe, the x–y and x–z projections (equal aspect) and the distance ‖ρ − ρ_o‖ − D_s over time.
 
-use super::prepared::gap;
-use super::prepared::Prepared;
+use super::outline::{hull, outline};
+use super::prepared::{gap, obstacle_points, path_frame, Prepared};
 use crate::plot::axes::{decimals_for, grid, range_with_margin, tick};
 use crate::plot::colors::{C_GUIDED, C_OBSTACLES, C_SHADOW, C_SPHERE, C_UNPERTURBED};
 use crate::plot::decimate::{thin_pixels, thin_points};
@@ -17,6 +17,7 @@ use plotters::coord::ranged3d::ProjectionMatrix;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+use safeteach::Obstacle;
 
 /// File stem of Fig. 2.
 pub(super) const STEM: &str = "fig2_path";
@@ -143,9 +144,8 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
         take(&d.rho[i]);
         take(&d.rho_un[i]);
     }
-    for (c, ds) in &d.obstacles {
-        take(&[c[0] - ds, c[1] - ds, c[2] - ds]);
-        take(&[c[0] + ds, c[1] + ds, c[2] + ds]);
+    for q in obstacle_points(d) {
+        take(&q);
     }
     let span = (0..3).map(|k| hi[k] - lo[k]).fold(1e-3, f64::max) * 1.08;
     let mid: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
@@ -210,10 +210,26 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
     let idx = &p.path_idx;
 
     // Shadows on the floor plane (robot z = lower end of the z range) give a sense of depth.
-    for (c, ds) in &d.obstacles {
-        let ring = circle2(c[0], c[1], *ds, 64)
+    let (mid, half) = path_frame(d);
+    for o in &d.obstacles {
+        let ring: Vec<[f64; 3]> = match o {
+            Obstacle::Sphere(s) => circle2(s.center[0], s.center[1], s.safety_distance, 64)
+                .into_iter()
+                .map(|(x, y)| [x, y, floor])
+                .collect(),
+            // A plane's shadow would cover the floor: none.
+            Obstacle::Plane(_) => continue,
+            other => hull(
+                outline(other, &mid, half)
+                    .into_iter()
+                    .flatten()
+                    .map(|q| (q[0], q[1]))
+                    .collect(),
+            )
             .into_iter()
-            .map(|(x, y)| [x, y, floor]);
+            .map(|(x, y)| [x, y, floor])
+            .collect(),
+        };
         pa.draw(&Polygon::new(pr.path(ring), C_SPHERE.mix(0.15).filled()))?;
     }
     let shadow = |path: &[[f64; 3]]| pr.path(idx.iter().map(|&i| [path[i][0], path[i][1], floor]));
@@ -226,9 +242,13 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
         C_SHADOW.mix(0.7).stroke_width(2),
     ))?;
 
-    // Spheres as wireframes.
-    for (c, ds) in &d.obstacles {
-        for ring in sphere_wireframe(c, *ds) {
+    // Obstacles as wireframes.
+    for o in &d.obstacles {
+        let rings = match o {
+            Obstacle::Sphere(s) => sphere_wireframe(&s.center, s.safety_distance),
+            other => outline(other, &mid, half),
+        };
+        for ring in rings {
             pa.draw(&PathElement::new(
                 pr.path(ring),
                 C_SPHERE.mix(0.55).stroke_width(1),
@@ -320,11 +340,9 @@ fn draw_projection<DB: DrawingBackend>(
         .path_idx
         .iter()
         .flat_map(|&i| [d.rho[i][axis], d.rho_un[i][axis]]);
-    let ox = d.obstacles.iter().flat_map(|(c, r)| [c[0] - r, c[0] + r]);
-    let oy = d
-        .obstacles
-        .iter()
-        .flat_map(|(c, r)| [c[axis] - r, c[axis] + r]);
+    let opts = obstacle_points(d);
+    let ox = opts.iter().map(|q| q[0]);
+    let oy = opts.iter().map(|q| q[axis]);
     let (x0, x1) = range_with_margin(xs.chain(ox), 0.04);
     let (y0, y1) = range_with_margin(ys.chain(oy), 0.06);
     // Same metres per pixel on both axes: widen the range that is too narrow.
@@ -360,8 +378,18 @@ fn draw_projection<DB: DrawingBackend>(
     )
     .draw()?;
 
-    for (c, r) in &d.obstacles {
-        let ring = circle2(c[0], c[axis], *r, 96);
+    let (mid, half) = path_frame(d);
+    for o in &d.obstacles {
+        let ring = match o {
+            Obstacle::Sphere(sp) => circle2(sp.center[0], sp.center[axis], sp.safety_distance, 96),
+            other => hull(
+                outline(other, &mid, half)
+                    .into_iter()
+                    .flatten()
+                    .map(|q| (q[0], q[axis]))
+                    .collect(),
+            ),
+        };
         chart.draw_series(std::iter::once(Polygon::new(
             ring.clone(),
             C_SPHERE.mix(0.12).filled(),
@@ -396,8 +424,13 @@ fn draw_projection<DB: DrawingBackend>(
 /// Distance to each sphere's surface over time, ‖ρ − ρ_o‖ − D_s in mm, guided and unperturbed.
 fn draw_gap<DB: DrawingBackend>(panel: &DrawingArea<DB, Shift>, p: &Prepared) -> DrawResult<DB> {
     let d = p.d;
+    let spheres_only = d.obstacles.iter().all(|o| matches!(o, Obstacle::Sphere(_)));
     let area = panel.titled(
-        "distance to the sphere surface ‖ρ − ρ_o‖ − D_s",
+        if spheres_only {
+            "distance to the sphere surface ‖ρ − ρ_o‖ − D_s"
+        } else {
+            "signed distance to each obstacle (spheres: ‖ρ − ρ_o‖ − D_s)"
+        },
         text_style(PANEL_TITLE_PX),
     )?;
     let multi = d.obstacles.len() > 1;

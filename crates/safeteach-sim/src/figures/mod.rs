@@ -23,6 +23,7 @@ mod fig2_path;
 mod fig3_barrier;
 mod fig4_force_stiffness;
 mod fig5_torques;
+mod outline;
 mod prepared;
 
 pub use crate::plot::FigureError;
@@ -46,8 +47,8 @@ pub struct FigureData {
     pub rho: Vec<[f64; 3]>,
     /// Tool position ρ_un of the unperturbed twin run (no operator) (m), base frame, one per step.
     pub rho_un: Vec<[f64; 3]>,
-    /// Obstacles: sphere centre ρ_o (m, base frame) and safety distance D_s (m) of each.
-    pub obstacles: Vec<([f64; 3], f64)>,
+    /// Obstacles, as the controller has them (m, base frame).
+    pub obstacles: Vec<safeteach::Obstacle>,
     /// Barrier value h of eq. (31) per obstacle per step, `h[obstacle][step]` (m/s).
     pub h: Vec<Vec<f64>>,
     /// True external wrench at the tool, `[F_x, F_y, F_z` (N)`, M_x, M_y, M_z` (Nm)`]`, one per step.
@@ -114,17 +115,11 @@ impl FigureData {
         if self.obstacles.is_empty() {
             return Err(empty("obstacles"));
         }
-        for (i, (c, ds)) in self.obstacles.iter().enumerate() {
-            if !c.iter().all(|v| v.is_finite()) || !ds.is_finite() {
-                return Err(FigureError::NonFinite {
-                    field: "obstacles".into(),
-                    index: i,
-                });
-            }
-            if *ds <= 0.0 {
+        for (i, o) in self.obstacles.iter().enumerate() {
+            if let Err(e) = o.validate(i) {
                 return Err(FigureError::Invalid {
                     field: format!("obstacles[{i}]"),
-                    reason: format!("safety distance D_s = {ds} m is not positive"),
+                    reason: e.to_string(),
                 });
             }
         }

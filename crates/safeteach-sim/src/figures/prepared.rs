@@ -1,9 +1,13 @@
 //! What all figures draw from: the time range, the active intervals clipped to it, the closest
 //! approaches and the steps drawn for the paths, computed once from the [`FigureData`].
 
+use super::outline::outline;
 use super::{FigureData, MAX_LINE_POINTS, MAX_PATH_POINTS};
 use crate::plot::axes::padded_if_flat;
 use crate::plot::decimate::{minmax_decimate, path_indices};
+use nalgebra::Vector3;
+use safeteach::barrier::shape::signed_distance;
+use safeteach::Obstacle;
 
 /// Closest approach of a path to one obstacle's D_s sphere.
 #[derive(Debug, Clone, Copy)]
@@ -30,13 +34,19 @@ pub(super) struct Prepared<'a> {
     pub(super) path_idx: Vec<usize>,
 }
 
-/// ‖p − ρ_o‖ − D_s of a point and an obstacle (m).
-pub(super) fn gap(p: &[f64; 3], (c, ds): &([f64; 3], f64)) -> f64 {
-    let d2: f64 = (0..3).map(|k| (p[k] - c[k]).powi(2)).sum();
-    d2.sqrt() - ds
+/// The signed distance of a point to an obstacle (m): `‖p − ρ_o‖ − D_s` for a sphere.
+pub(super) fn gap(p: &[f64; 3], o: &Obstacle) -> f64 {
+    match o {
+        // As before, to the bit: the sphere's margin from its centre.
+        Obstacle::Sphere(s) => {
+            let d2: f64 = (0..3).map(|k| (p[k] - s.center[k]).powi(2)).sum();
+            d2.sqrt() - s.safety_distance
+        }
+        other => signed_distance(other, &Vector3::from(*p)).phi,
+    }
 }
 
-fn closest_approach(path: &[[f64; 3]], obstacle: &([f64; 3], f64)) -> Closest {
+fn closest_approach(path: &[[f64; 3]], obstacle: &Obstacle) -> Closest {
     let mut best = Closest {
         index: 0,
         gap: f64::INFINITY,
@@ -83,7 +93,7 @@ impl<'a> Prepared<'a> {
         }
     }
 
-    /// The step where ρ is closest to any sphere, and its obstacle.
+    /// The step where ρ is closest to any obstacle, and its obstacle.
     pub(super) fn overall_closest(&self) -> (usize, Closest) {
         let mut best = (0, self.closest[0]);
         for (i, c) in self.closest.iter().enumerate() {
@@ -99,16 +109,49 @@ impl<'a> Prepared<'a> {
     }
 }
 
-/// Largest side of the bounding box of both paths and all spheres (m), at least 1 mm.
+/// Largest side of the bounding box of both paths and all obstacles (m), at least 1 mm.
 fn bounding_span(d: &FigureData) -> f64 {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
-    let points = d.rho.iter().chain(&d.rho_un).map(|q| (*q, 0.0));
-    for (c, r) in points.chain(d.obstacles.iter().copied()) {
+    for c in d.rho.iter().chain(&d.rho_un).chain(&obstacle_points(d)) {
         for k in 0..3 {
-            lo[k] = lo[k].min(c[k] - r);
-            hi[k] = hi[k].max(c[k] + r);
+            lo[k] = lo[k].min(c[k]);
+            hi[k] = hi[k].max(c[k]);
         }
     }
     (0..3).map(|k| hi[k] - lo[k]).fold(1e-3, f64::max)
+}
+
+/// The centre of the guided path's bounding box and half its largest side (at least 0.15 m):
+/// where a plane's patch is drawn, and how large.
+pub(super) fn path_frame(d: &FigureData) -> ([f64; 3], f64) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for c in &d.rho {
+        for k in 0..3 {
+            lo[k] = lo[k].min(c[k]);
+            hi[k] = hi[k].max(c[k]);
+        }
+    }
+    let mid = std::array::from_fn(|k| 0.5 * (lo[k] + hi[k]));
+    let half = (0..3).map(|k| 0.5 * (hi[k] - lo[k])).fold(0.15, f64::max);
+    (mid, half)
+}
+
+/// Points that bound every obstacle as drawn: a sphere's bounding-box corners, the outline of
+/// the others.
+pub(super) fn obstacle_points(d: &FigureData) -> Vec<[f64; 3]> {
+    let (mid, half) = path_frame(d);
+    let mut v = Vec::new();
+    for o in &d.obstacles {
+        match o {
+            Obstacle::Sphere(s) => {
+                let (c, r) = (s.center, s.safety_distance);
+                v.push([c[0] - r, c[1] - r, c[2] - r]);
+                v.push([c[0] + r, c[1] + r, c[2] + r]);
+            }
+            other => v.extend(outline(other, &mid, half).into_iter().flatten()),
+        }
+    }
+    v
 }

@@ -11,8 +11,8 @@
 //!
 //! | key | unit | applied to |
 //! |---|---|---|
-//! | `obstacle_offset` | m (vector) | added to each obstacle's centre (drawn per obstacle) |
-//! | `safety_distance` | m | replaces every obstacle's `D_s` |
+//! | `obstacle_offset` | m (vector) | added to each obstacle's position: centre, capsule ends, plane point (drawn per obstacle) |
+//! | `safety_distance` | m | replaces the radius of every sphere (`D_s`) and capsule |
 //! | `target_offset` | m (vector) | added to `operator.hand.target.offset` |
 //! | `force_limit` | N | `operator.hand.force_limit` |
 //! | `hand_stiffness` | N/m | `operator.hand.stiffness` |
@@ -309,18 +309,16 @@ pub(crate) const KEYS: [Key; 17] = [
         apply: Apply::Draws(|d, f| {
             for o in &mut f.obstacles {
                 let off = d.vector()?;
-                match (&mut o.center, &mut o.center_from_start) {
-                    (Some(c), _) => *c = plus(*c, off),
-                    (None, Some(c)) => *c = plus(*c, off),
-                    (None, None) => {}
+                for c in o.positions_mut() {
+                    *c = plus(*c, off);
                 }
             }
             Ok(())
         }),
     },
     number("safety_distance", 2, POS, Needs::Obstacles, |f, x| {
-        for o in &mut f.obstacles {
-            o.safety_distance = x;
+        for o in &mut f.obstacles.iter_mut().filter(|o| o.radius.is_some()) {
+            o.radius = Some(x);
         }
     }),
     vector("target_offset", 3, Needs::Hand, |f, off| {

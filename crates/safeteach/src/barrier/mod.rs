@@ -6,6 +6,7 @@
 mod form;
 pub mod joint;
 pub mod robust;
+pub mod shape;
 pub mod sphere;
 
 pub use form::BarrierState;
@@ -35,4 +36,27 @@ pub struct BarrierRow {
     /// The robust margin subtracted from `b` for the error of the external-torque estimate
     /// (`robust.rs`); 0 without a declared error.
     pub robust_margin: f64,
+}
+
+/// A barrier state with fixed, generic numbers for the rows' unit tests: the tool at `rho`
+/// moving with `v`, a `W` with coupling between force and moment columns, non-zero biases.
+#[cfg(test)]
+pub(crate) fn test_state(rho: Vector3<f64>, v: Vector3<f64>) -> BarrierState {
+    let mut w = nalgebra::SMatrix::<f64, 3, 6>::zeros();
+    for i in 0..3 {
+        w[(i, i)] = 0.5 + 0.1 * i as f64;
+        w[(i, 3 + i)] = 0.8;
+        w[(i, (i + 1) % 3)] = 0.05;
+    }
+    BarrierState {
+        rho,
+        v,
+        w,
+        c: Vector3::new(0.01, -0.02, 0.03),
+        phi_v: Vector3::new(0.005, 0.0, 0.01),
+        kd: Vec6::new(1.0, -2.0, 3.0, 0.3, -0.2, 0.5),
+        lin_per_torque: nalgebra::SMatrix::<f64, 3, 6>::from_fn(|i, j| {
+            0.1 * (i as f64 + 1.0) - 0.05 * j as f64
+        }),
+    }
 }

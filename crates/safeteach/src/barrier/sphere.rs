@@ -127,26 +127,9 @@ pub fn sphere_row(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::SMatrix;
 
     fn state() -> BarrierState {
-        let mut w = SMatrix::<f64, 3, 6>::zeros();
-        for i in 0..3 {
-            w[(i, i)] = 0.5 + 0.1 * i as f64;
-            w[(i, 3 + i)] = 0.8;
-            w[(i, (i + 1) % 3)] = 0.05;
-        }
-        BarrierState {
-            rho: Vector3::new(0.3, 0.1, 0.4),
-            v: Vector3::new(-0.2, 0.05, 0.1),
-            w,
-            c: Vector3::new(0.01, -0.02, 0.03),
-            phi_v: Vector3::new(0.005, 0.0, 0.01),
-            kd: Vec6::new(1.0, -2.0, 3.0, 0.3, -0.2, 0.5),
-            lin_per_torque: SMatrix::<f64, 3, 6>::from_fn(|i, j| {
-                0.1 * (i as f64 + 1.0) - 0.05 * j as f64
-            }),
-        }
+        super::super::test_state(Vector3::new(0.3, 0.1, 0.4), Vector3::new(-0.2, 0.05, 0.1))
     }
 
     /// The row encodes exactly ḣ + γ hᶻ ≥ 0 (multiplied by d): a·u ≤ b ⇔ the prediction holds.

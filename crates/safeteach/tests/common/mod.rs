@@ -151,10 +151,11 @@ pub fn operator_torque(
     d.jacobian.tr_mul(&Vec6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0))
 }
 
-/// The centre of an obstacle (m).
+/// The centre of a sphere (m); these tests only build spheres.
 pub fn center(o: &Obstacle) -> Vector3<f64> {
     match o {
         Obstacle::Sphere(s) => Vector3::from(s.center),
+        other => panic!("a test helper for spheres, given {other:?}"),
     }
 }
 

@@ -1,0 +1,193 @@
+//! Obstacles of every shape in scenario files and in closed loop: the schema's errors name the
+//! field and the value, a start inside any shape is refused, and the egg experiment with the egg
+//! replaced by a box, a capsule or a table (a plane) keeps the tool out while the operator
+//! pushes toward it, checked from the logged joint states.
+
+use nalgebra::Vector3;
+use safeteach::barrier::shape::signed_distance;
+use safeteach::{Obstacle, StepStatus};
+use safeteach_dynamics::{forward_kinematics, Data};
+mod common;
+use common::egg_edited_run;
+use safeteach_sim::scenario::{Scenario, EGG_TOML};
+use safeteach_sim::truth::SAFE_TOLERANCE_M;
+
+const EGG_OBSTACLE: &str = "[[obstacles]]\nshape = \"sphere\"\ncenter_from_start = [-0.1, 0.2, 0.05]\nsafety_distance = 0.05\n";
+
+/// The egg experiment with its obstacle replaced by `obstacles` (TOML).
+fn egg_with(obstacles: &str) -> String {
+    assert_eq!(EGG_TOML.matches(EGG_OBSTACLE).count(), 1);
+    EGG_TOML.replace(EGG_OBSTACLE, obstacles)
+}
+
+fn error_of(obstacles: &str) -> String {
+    match Scenario::from_str(&egg_with(obstacles), "cell.toml", None) {
+        Ok(_) => panic!("accepted: {obstacles}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn bad_obstacle_fields_name_the_field_and_the_value() {
+    let cases: &[(&str, &[&str])] = &[
+        (
+            "[[obstacles]]\nshape = \"cone\"\ncenter = [0.0, 0.0, 0.0]\n",
+            &["obstacles[0].shape", "cone"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"sphere\"\ncenter_from_start = [0.0, 0.3, 0.0]\n",
+            &["obstacles[0].radius", "needs"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"sphere\"\ncenter_from_start = [0.0, 0.3, 0.0]\nradius = -0.05\n",
+            &["obstacles[0].radius", "-0.05"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"sphere\"\ncenter = [0.0, 0.3, 0.0]\ncenter_from_start = [0.0, 0.3, 0.0]\nradius = 0.05\n",
+            &["obstacles[0].center", "exactly one"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"capsule\"\na_from_start = [0.0, 0.3, 0.0]\nb_from_start = [0.0, 0.3, 0.0]\nradius = 0.05\n",
+            &["obstacles[0].b", "equals `a`"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"capsule\"\na_from_start = [0.0, 0.3, 0.0]\nb_from_start = [0.1, 0.3, 0.0]\nradius = 0.0\n",
+            &["obstacles[0].radius", "0"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"box\"\ncenter_from_start = [0.0, 0.3, 0.0]\nhalf_extents = [0.1, 0.0, 0.1]\n",
+            &["obstacles[0].half_extents", "[0.1, 0.0, 0.1]"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"box\"\ncenter_from_start = [0.0, 0.3, 0.0]\nhalf_extents = [0.1, 0.1, 0.1]\nradius = 0.05\n",
+            &["obstacles[0].radius", "does not apply to a box"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"plane\"\npoint_from_start = [0.0, 0.0, -0.1]\nnormal = [0.0, 0.0, 0.0]\n",
+            &["obstacles[0].normal", "[0.0, 0.0, 0.0]"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"plane\"\npoint_from_start = [0.0, 0.0, -0.1]\n",
+            &["obstacles[0].normal", "needs"],
+        ),
+        (
+            "[[obstacles]]\nshape = \"plane\"\npoint_from_start = [0.0, 0.0, -0.1]\nnormal = [0.0, 0.0, 1.0]\nvelocity = [0.1, 0.0, 0.0]\n",
+            &["velocity"],
+        ),
+    ];
+    for (toml, want) in cases {
+        let e = error_of(toml);
+        for w in *want {
+            assert!(e.contains(w), "{toml}\n→ {e}\n(missing {w:?})");
+        }
+        assert!(e.contains("cell.toml"), "the file is named: {e}");
+    }
+}
+
+#[test]
+fn a_start_inside_any_shape_is_refused() {
+    for (toml, field) in [
+        (
+            "[[obstacles]]\nshape = \"sphere\"\ncenter_from_start = [0.0, 0.0, 0.01]\nradius = 0.05\n",
+            "obstacles[0].center",
+        ),
+        (
+            "[[obstacles]]\nshape = \"capsule\"\na_from_start = [-0.1, 0.0, 0.0]\nb_from_start = [0.1, 0.0, 0.0]\nradius = 0.02\n",
+            "obstacles[0].a",
+        ),
+        (
+            "[[obstacles]]\nshape = \"box\"\ncenter_from_start = [0.0, 0.0, 0.05]\nhalf_extents = [0.1, 0.1, 0.1]\n",
+            "obstacles[0].center",
+        ),
+        (
+            "[[obstacles]]\nshape = \"plane\"\npoint_from_start = [0.0, 0.0, 0.1]\nnormal = [0.0, 0.0, 1.0]\n",
+            "obstacles[0].point",
+        ),
+    ] {
+        let e = error_of(toml);
+        assert!(
+            e.contains(field) && e.contains("contains the start pose"),
+            "{toml}\n→ {e}"
+        );
+        // With allow_unsafe_start the same file loads (to test recovery).
+        let text = egg_with(toml).replacen("name = ", "allow_unsafe_start = true\nname = ", 1);
+        Scenario::from_str(&text, "cell.toml", None).expect("loads with allow_unsafe_start");
+    }
+}
+
+/// `radius` and its former name `safety_distance` are the same field; a plane's normal is
+/// normalised on load.
+#[test]
+fn radius_is_the_former_safety_distance_and_normals_are_normalised() {
+    let a = Scenario::from_str(EGG_TOML, "egg.toml", None).unwrap();
+    let b = Scenario::from_str(
+        &egg_with("[[obstacles]]\nshape = \"sphere\"\ncenter_from_start = [-0.1, 0.2, 0.05]\nradius = 0.05\n"),
+        "egg.toml",
+        None,
+    )
+    .unwrap();
+    assert_eq!(a.obstacles, b.obstacles);
+    let p = Scenario::from_str(
+        &egg_with("[[obstacles]]\nshape = \"plane\"\npoint_from_start = [0.0, 0.0, -0.1]\nnormal = [0.0, 0.0, 4.0]\n"),
+        "t.toml",
+        None,
+    )
+    .unwrap();
+    let Obstacle::Plane(pl) = p.obstacles[0] else {
+        panic!("a plane")
+    };
+    assert_eq!(pl.normal, [0.0, 0.0, 1.0]);
+}
+
+/// The egg experiment with the egg replaced by each shape: the operator pushes toward it
+/// (`target = { obstacle = 0 }`, 80 N through a 400 N/m spring). No step faults, the barrier
+/// row is active, and the tool's signed distance to the shape, by forward kinematics of the
+/// logged `q`, stays above −1 mm (`SAFE_TOLERANCE_M`, the one definition of safe).
+#[test]
+fn every_shape_keeps_the_pushed_tool_out() {
+    for (name, toml) in [
+        (
+            "box",
+            "[[obstacles]]\nshape = \"box\"\ncenter_from_start = [-0.1, 0.2, 0.05]\nhalf_extents = [0.05, 0.04, 0.06]\nrotation = [0.3, 0.2, 0.5]\n",
+        ),
+        (
+            "capsule",
+            "[[obstacles]]\nshape = \"capsule\"\na_from_start = [-0.2, 0.2, 0.05]\nb_from_start = [0.0, 0.2, 0.1]\nradius = 0.04\n",
+        ),
+        (
+            "table",
+            "[[obstacles]]\nshape = \"plane\"\npoint_from_start = [0.0, 0.0, -0.08]\nnormal = [0.0, 0.0, 1.0]\n",
+        ),
+    ] {
+        let (sc, r) = egg_edited_run(&[(EGG_OBSTACLE, toml)], name);
+        assert!(r.plant_failure.is_none(), "{name}");
+        let m = &sc.model;
+        let mut d = Data::new(m);
+        let (mut closest, mut active) = (f64::INFINITY, 0);
+        for s in &r.samples {
+            assert!(
+                !matches!(s.record.status, StepStatus::Fault(_)),
+                "{name}: {} at t = {}",
+                s.record.status,
+                s.record.time
+            );
+            if matches!(s.record.status, StepStatus::Constrained) {
+                active += 1;
+            }
+            forward_kinematics(m, &mut d, &s.q);
+            let rho: Vector3<f64> = d.o_t_ee.translation.vector;
+            let phi = signed_distance(&sc.obstacles[0], &rho).phi;
+            closest = closest.min(phi);
+            assert!(
+                phi >= -SAFE_TOLERANCE_M,
+                "{name}: {:.2} mm inside at t = {}",
+                -phi * 1e3,
+                s.record.time
+            );
+        }
+        println!("{name}: closest {:+.2} mm, {active} constrained steps", closest * 1e3);
+        assert!(active > 100, "{name}: the barrier was active on {active} steps only");
+        // The push brought the tool near: the barrier, not the distance, kept it out.
+        assert!(closest < 0.03, "{name}: never closer than {:.1} mm", closest * 1e3);
+    }
+}
