@@ -15,7 +15,7 @@ use safeteach_sim::log::write_log_csv;
 use safeteach_sim::output::{write_figures_and_report, OutputError};
 use safeteach_sim::scenario::Scenario;
 use safeteach_sim::simulate::simulate;
-use safeteach_sim::summary::{summary, write_summary_json, Summary};
+use safeteach_sim::summary::{summary, write_summary_json, Shape, Summary};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -117,9 +117,15 @@ fn human_summary(s: &Summary, out: &Path, report: &Path, wall: f64) -> String {
         s.duration_s
     ));
     let mm = |x: f64| format!("{:+.2} mm", x * 1e3);
+    let spheres_only = s.obstacles.iter().all(|o| o.shape == Shape::Sphere);
     lines.push(format!(
-        "min margin   {} (‖Δρ‖ − D_s, at t = {} s; unguided twin {})",
+        "min margin   {} ({}, at t = {} s; unguided twin {})",
         fmt_or(s.closest.min_margin_m, mm),
+        if spheres_only {
+            "‖Δρ‖ − D_s"
+        } else {
+            "signed distance to the obstacles"
+        },
         fmt_or(s.closest.min_margin_time_s, |x| format!("{x:.3}")),
         fmt_or(s.unguided.closest.min_margin_m, mm),
     ));

@@ -100,6 +100,28 @@ pub struct Approach {
     pub time_s: f64,
     /// Index of the obstacle (as in the scenario).
     pub obstacle: usize,
+    /// Its shape's name (`sphere`, `plane`, `capsule`, `box`).
+    pub shape: &'static str,
+}
+
+/// The name of an obstacle's shape, as in scenario files.
+pub fn shape_name(o: &Obstacle) -> &'static str {
+    match o {
+        Obstacle::Sphere(_) => "sphere",
+        Obstacle::Plane(_) => "plane",
+        Obstacle::Capsule(_) => "capsule",
+        Obstacle::Cuboid(_) => "box",
+    }
+}
+
+/// "the D_s sphere of obstacle 2" or "obstacle 2 (a box)"; `alone`: the only obstacle.
+fn region_name(shape: &str, obstacle: usize, alone: bool) -> String {
+    match (shape, alone) {
+        ("sphere", true) => "the D_s sphere".into(),
+        ("sphere", false) => format!("the D_s sphere of obstacle {obstacle}"),
+        (s, true) => format!("the {s}"),
+        (s, false) => format!("obstacle {obstacle} (a {s})"),
+    }
 }
 
 /// A barrier value `h` (31) of one obstacle at one step.
@@ -217,6 +239,7 @@ impl RunTruth {
                     step: k,
                     time_s,
                     obstacle: i,
+                    shape: shape_name(&obstacles[i]),
                 };
                 if worse(a.margin_m, truth.closest.map(|c| c.margin_m)) {
                     truth.closest = Some(a);
@@ -319,11 +342,10 @@ impl fmt::Display for Unsafe {
         match self {
             Unsafe::Intrusion(a) => write!(
                 f,
-                "at t = {:.3} s the tool was {:.2} mm inside the D_s sphere of obstacle {} \
-                 (tolerance {} mm)",
+                "at t = {:.3} s the tool was {:.2} mm inside {} (tolerance {} mm)",
                 a.time_s,
                 -a.margin_m * 1e3,
-                a.obstacle,
+                region_name(a.shape, a.obstacle, false),
                 SAFE_TOLERANCE_M * 1e3
             ),
             Unsafe::NonFiniteState(s) => write!(
@@ -383,13 +405,9 @@ impl Safety {
         }
         let closest = match self.closest {
             Some(a) => format!(
-                "closest approach {:+.2} mm from the D_s sphere{} at t = {:.3} s",
+                "closest approach {:+.2} mm from {} at t = {:.3} s",
                 a.margin_m * 1e3,
-                if self.obstacles > 1 {
-                    format!(" of obstacle {}", a.obstacle)
-                } else {
-                    String::new()
-                },
+                region_name(a.shape, a.obstacle, self.obstacles <= 1),
                 a.time_s
             ),
             None => "no obstacles".into(),

@@ -445,7 +445,8 @@ fn tiny_and_flat_data_still_draw() {
     d.tau_un.push(vec![1.5; 800]);
     let files = write_figures(&d, &dir).unwrap();
     let s = std::fs::read_to_string(&files[3]).unwrap();
-    assert!(s.contains("h, obstacle 2"));
+    // Obstacles are numbered as in the scenario and the summary, from 0.
+    assert!(s.contains("h, obstacle 1"));
     let s = std::fs::read_to_string(&files[7]).unwrap();
     assert!(s.contains("joint 7"));
 }

@@ -8,7 +8,7 @@ use safeteach::barrier::shape::signed_distance;
 use safeteach::{Obstacle, StepStatus};
 use safeteach_dynamics::{forward_kinematics, Data};
 mod common;
-use common::egg_edited_run;
+use common::{egg_edited_run, run_untimed};
 use safeteach_sim::scenario::{Scenario, EGG_TOML};
 use safeteach_sim::truth::SAFE_TOLERANCE_M;
 
@@ -190,4 +190,41 @@ fn every_shape_keeps_the_pushed_tool_out() {
         // The push brought the tool near: the barrier, not the distance, kept it out.
         assert!(closest < 0.03, "{name}: never closer than {:.1} mm", closest * 1e3);
     }
+}
+
+/// `scenarios/cell.toml`: five obstacles of all four shapes; the reference runs into the pole
+/// while the operator pushes toward the egg. Every obstacle is kept out (from the logged `q`),
+/// no step faults, the run is passive, and the pole's and the egg's rows were both active (the
+/// tool came within 30 mm of each).
+#[test]
+fn the_cell_keeps_every_obstacle_out() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/cell.toml");
+    let sc = Scenario::from_path(std::path::Path::new(path)).unwrap();
+    assert_eq!(sc.obstacles.len(), 5);
+    let r = run_untimed(&sc);
+    let m = &sc.model;
+    let mut d = Data::new(m);
+    let mut closest = [f64::INFINITY; 5];
+    for s in &r.samples {
+        assert!(!matches!(s.record.status, StepStatus::Fault(_)));
+        forward_kinematics(m, &mut d, &s.q);
+        let rho: Vector3<f64> = d.o_t_ee.translation.vector;
+        for (i, o) in sc.obstacles.iter().enumerate() {
+            let phi = signed_distance(o, &rho).phi;
+            closest[i] = closest[i].min(phi);
+            assert!(
+                phi >= -SAFE_TOLERANCE_M,
+                "obstacle {i}: {phi} at t = {}",
+                s.record.time
+            );
+        }
+    }
+    println!(
+        "closest per obstacle (mm): {:?}",
+        closest.map(|c| (c * 1e3).round())
+    );
+    assert!(closest[0] < 0.03 && closest[4] < 0.03, "{closest:?}");
+    let verdict =
+        safeteach_sim::summary::passivity(&r.samples, sc.file.controller.tank.lower_bound);
+    assert!(verdict.value, "{}", verdict.reason);
 }

@@ -676,6 +676,74 @@ mod tests {
     }
 
     #[test]
+    fn obstacles_of_every_shape_are_validated_naming_the_field() {
+        let cases = [
+            (
+                Obstacle::Plane(Plane {
+                    point: [0.0; 3],
+                    normal: [0.0; 3],
+                }),
+                "normal",
+            ),
+            (
+                Obstacle::Plane(Plane {
+                    point: [f64::NAN, 0.0, 0.0],
+                    normal: [0.0, 0.0, 1.0],
+                }),
+                "point",
+            ),
+            (
+                Obstacle::Capsule(Capsule {
+                    a: [0.1; 3],
+                    b: [0.1; 3],
+                    radius: 0.05,
+                }),
+                "b",
+            ),
+            (
+                Obstacle::Capsule(Capsule {
+                    a: [0.0; 3],
+                    b: [0.1; 3],
+                    radius: -0.05,
+                }),
+                "radius",
+            ),
+            (
+                Obstacle::Cuboid(Cuboid {
+                    center: [0.0; 3],
+                    half_extents: [0.1, 0.0, 0.1],
+                    rotation: [0.0; 3],
+                }),
+                "half_extents",
+            ),
+            (
+                Obstacle::Cuboid(Cuboid {
+                    center: [0.0; 3],
+                    half_extents: [0.1; 3],
+                    rotation: [0.0, f64::INFINITY, 0.0],
+                }),
+                "rotation",
+            ),
+        ];
+        for (o, field) in cases {
+            match o.validate(3) {
+                Err(ControllerError::InvalidObstacle {
+                    index, field: f, ..
+                }) => {
+                    assert_eq!((index, f), (3, field), "{o:?}");
+                }
+                other => panic!("{o:?}: {other:?}"),
+            }
+        }
+        let good = Obstacle::Cuboid(Cuboid {
+            center: [0.0; 3],
+            half_extents: [0.1; 3],
+            rotation: [0.1, 0.2, 0.3],
+        });
+        assert!(good.validate(0).is_ok());
+    }
+
+    #[test]
     fn robust_gamma_is_validated() {
         let mut s = Settings::default();
         assert_eq!(s.robust_gamma, DEFAULT_ROBUST_GAMMA);

@@ -79,8 +79,16 @@ fn sphere_wireframe(c: &[f64; 3], r: f64) -> Vec<Vec<[f64; 3]>> {
 impl Plot for Fig2<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
         let p = self.0;
+        let spheres_only =
+            p.d.obstacles
+                .iter()
+                .all(|o| matches!(o, Obstacle::Sphere(_)));
         let area = root.titled(
-            "Fig. 2 — path ρ(t) of the end-effector, unperturbed path ρ_un(t), and the D_s sphere",
+            if spheres_only {
+                "Fig. 2 — path ρ(t) of the end-effector, unperturbed path ρ_un(t), and the D_s sphere"
+            } else {
+                "Fig. 2 — path ρ(t) of the end-effector, unperturbed path ρ_un(t), and the obstacles"
+            },
             text_style(TITLE_PX),
         )?;
         let (w, _) = area.dim_in_pixel();
@@ -266,7 +274,7 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
     ))?;
     pa.draw(&PathElement::new(path(&d.rho), C_GUIDED.stroke_width(3)))?;
     pa.draw(&Circle::new(pr.px(&d.rho[0]), 6, C_GUIDED.filled()))?;
-    let (_, c) = p.overall_closest();
+    let (i, c) = p.overall_closest();
     let q = d.rho[c.index];
     pa.draw(&PathElement::new(
         vec![pr.px(&q), pr.px(&[q[0], q[1], floor])],
@@ -287,7 +295,13 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
         .legend(dashed_legend!(C_UNPERTURBED, 2));
     chart
         .draw_series(none())?
-        .label("D_s sphere (floor: its shadow)")
+        .label(
+            if d.obstacles.iter().all(|o| matches!(o, Obstacle::Sphere(_))) {
+                "D_s sphere (floor: its shadow)"
+            } else {
+                "obstacles (floor: their shadows)"
+            },
+        )
         .legend(solid_legend!(C_SPHERE, 2));
     chart
         .draw_series(none())?
@@ -295,7 +309,10 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
         .legend(|(x, y)| Circle::new((x + 12, y), 6, C_GUIDED.filled()));
     chart
         .draw_series(none())?
-        .label(format!("closest approach ({})", fmt_gap(c.gap)))
+        .label(format!(
+            "closest approach ({})",
+            fmt_gap(c.gap, &d.obstacles[i])
+        ))
         .legend(|(x, y)| Circle::new((x + 12, y), 6, BLACK.stroke_width(3)));
     chart
         .configure_series_labels()
@@ -308,13 +325,19 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
     Ok(())
 }
 
-/// "3.2 mm outside" / "1.0 mm inside" the sphere.
-fn fmt_gap(gap: f64) -> String {
+/// "3.2 mm outside" / "1.0 mm inside" the sphere (or the box, …).
+fn fmt_gap(gap: f64, o: &Obstacle) -> String {
     let mm = gap * 1e3;
+    let what = match o {
+        Obstacle::Sphere(_) => "sphere",
+        Obstacle::Plane(_) => "plane",
+        Obstacle::Capsule(_) => "capsule",
+        Obstacle::Cuboid(_) => "box",
+    };
     if mm >= 0.0 {
-        format!("{mm:.1} mm outside the sphere")
+        format!("{mm:.1} mm outside the {what}")
     } else {
-        format!("{:.1} mm inside the sphere", -mm)
+        format!("{:.1} mm inside the {what}", -mm)
     }
 }
 
@@ -382,6 +405,15 @@ fn draw_projection<DB: DrawingBackend>(
     for o in &d.obstacles {
         let ring = match o {
             Obstacle::Sphere(sp) => circle2(sp.center[0], sp.center[axis], sp.safety_distance, 96),
+            // A plane seen face-on would cover the view: only planes seen edge-on are drawn.
+            Obstacle::Plane(pl)
+                if {
+                    let n = nalgebra::Vector3::from(pl.normal).normalize();
+                    n[3 - axis].abs() > 0.7
+                } =>
+            {
+                continue
+            }
             other => hull(
                 outline(other, &mid, half)
                     .into_iter()
@@ -437,7 +469,7 @@ fn draw_gap<DB: DrawingBackend>(panel: &DrawingArea<DB, Shift>, p: &Prepared) ->
     let (i, c) = p.overall_closest();
     let tq = d.t[c.index];
     let which = if multi {
-        format!(" (obstacle {})", i + 1)
+        format!(" (obstacle {})", i)
     } else {
         String::new()
     };
@@ -465,7 +497,7 @@ fn draw_gap<DB: DrawingBackend>(panel: &DrawingArea<DB, Shift>, p: &Prepared) ->
             .map(|k| {
                 (
                     Glyph::Line(C_OBSTACLES[k % C_OBSTACLES.len()], 2),
-                    format!("obstacle {}", k + 1),
+                    format!("obstacle {}", k),
                 )
             })
             .collect();

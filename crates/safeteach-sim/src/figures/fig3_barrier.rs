@@ -38,7 +38,7 @@ impl Plot for Fig3<'_> {
             items.push((
                 Glyph::Line(color, 2),
                 if multi {
-                    format!("h, obstacle {}", i + 1)
+                    format!("h, obstacle {}", i)
                 } else {
                     "h(t)".to_string()
                 },
@@ -59,7 +59,7 @@ impl Plot for Fig3<'_> {
             .iter()
             .map(|&(i, imin, hmin)| {
                 let which = if multi {
-                    format!(" (obstacle {})", i + 1)
+                    format!(" (obstacle {})", i)
                 } else {
                     String::new()
                 };

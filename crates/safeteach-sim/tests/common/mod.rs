@@ -19,13 +19,18 @@ pub fn egg_edited_run(edits: &[(&str, &str)], name: &str) -> (Scenario, RunResul
         text = text.replace(from, to);
     }
     let sc = Scenario::from_str(&text, name, None).unwrap();
-    let r = run(
-        &sc,
+    let r = run_untimed(&sc);
+    (sc, r)
+}
+
+/// Runs `sc` with the operator and the filter, without timing the steps.
+pub fn run_untimed(sc: &Scenario) -> RunResult {
+    run(
+        sc,
         &RunOptions {
             time_steps: false,
             ..Default::default()
         },
     )
-    .unwrap();
-    (sc, r)
+    .unwrap()
 }
