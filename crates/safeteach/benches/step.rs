@@ -6,7 +6,8 @@
 //! (the same with the estimate alternating by 20 N, so that the torque-rate rows bind and the
 //! safety rows are relaxed every other step), then the stages of a constrained step:
 //! `stage/dynamics` (`compute_control_terms`), `stage/barrier` (`sphere_row`), `stage/qp`
-//! (1 row), `stage/variation` (ΔK, α, tank prediction).
+//! (1 row), `stage/variation` (ΔK, α, tank prediction). `step/panda6/four_shapes`: a sphere
+//! (active), a plane, a capsule and a box, one row each.
 //!
 //! Every case steps once before it is timed, so the torque-rate rows (which need a previous
 //! command) are in every timed step. With `SAFETEACH_BENCH_BATCHES=1` the same bodies are
@@ -89,6 +90,43 @@ fn bench(c: &mut Criterion) {
             black_box(ctrl.step(black_box(&inp)))
         });
     }
+    // Four obstacles, one of each shape, around the tool: the pushed-toward sphere (active), a
+    // table below, a pole beside and a box in front (rows built, inactive).
+    let shapes = [
+        near,
+        Obstacle::Plane(Plane {
+            point: (p - Vector3::new(0.0, 0.0, 0.15)).into(),
+            normal: [0.0, 0.0, 1.0],
+        }),
+        Obstacle::Capsule(Capsule {
+            a: (p + Vector3::new(0.0, -0.15, -0.2)).into(),
+            b: (p + Vector3::new(0.0, -0.15, 0.2)).into(),
+            radius: 0.03,
+        }),
+        Obstacle::Cuboid(Cuboid {
+            center: (p + Vector3::new(0.2, 0.0, 0.0)).into(),
+            half_extents: [0.05, 0.1, 0.1],
+            rotation: [0.0, 0.0, 0.3],
+        }),
+    ];
+    let mut ctrl = Controller::new(m.clone(), Settings::default(), &shapes).unwrap();
+    let input = StepInput {
+        time: 0.0,
+        q,
+        qd,
+        external: push,
+        reference,
+    };
+    let r = ctrl.step(&input).record;
+    assert_eq!(r.status, StepStatus::Constrained, "four_shapes");
+    assert_eq!(r.obstacles, 4);
+    let mut t = 0.0;
+    run(c, "step/panda6", "four_shapes", || {
+        t += 1e-3;
+        let mut inp = input;
+        inp.time = t;
+        black_box(ctrl.step(black_box(&inp)))
+    });
     // Every limit row: the rows of the QP are 2 per joint for effort ∩ rate, the obstacle, 2
     // per joint for position ∩ velocity; checked before timing.
     for (name, alternate) in [("all_limits", false), ("all_limits_rate", true)] {

@@ -185,6 +185,9 @@ pub struct Controller<const N: usize> {
     k: Mat6,
     d: Mat6,
     obstacles: Vec<Obstacle>,
+    /// Each obstacle's translational velocity (m/s, base frame); 0 unless set by
+    /// [`Controller::set_obstacle`].
+    obstacle_velocity: [Vector3<f64>; MAX_OBSTACLES],
     /// The limit rows' data (`None` when `settings.limits.enabled` is false).
     limits: Option<JointLimitModel<N>>,
     /// The paper's projection (obstacle rows) and the limits' projection (all rows).
@@ -278,6 +281,7 @@ impl<const N: usize> Controller<N> {
             k,
             d,
             obstacles: obstacles.to_vec(),
+            obstacle_velocity: [Vector3::zeros(); MAX_OBSTACLES],
             limits,
             qp: QpWorkspace::new(),
             qp_limits: QpWorkspace::new(),
@@ -313,6 +317,46 @@ impl<const N: usize> Controller<N> {
     /// The obstacles.
     pub fn obstacles(&self) -> &[Obstacle] {
         &self.obstacles
+    }
+
+    /// Moves obstacle `index` (a tracked object, a hand): its geometry now, and its velocity
+    /// `velocity` (m/s, base frame), which the barrier takes into account (the relative
+    /// velocity `v − v_o` in (29)–(40); exact for an obstacle that translates at constant
+    /// velocity, `docs/math.md` "Moving obstacles"). Call it before [`Controller::step`] in
+    /// every period in which the obstacle moved; allocates nothing. Refused, leaving the
+    /// obstacle as it was, for an index beyond the obstacles given to [`Controller::new`], an
+    /// obstacle that does not validate, or a velocity that is not finite.
+    pub fn set_obstacle(
+        &mut self,
+        index: usize,
+        obstacle: Obstacle,
+        velocity: [f64; 3],
+    ) -> Result<(), ControllerError> {
+        if index >= self.obstacles.len() {
+            return Err(ControllerError::InvalidObstacle {
+                index,
+                field: "index",
+                value: index.to_string(),
+                reason: "no such obstacle (the controller was built with fewer)",
+            });
+        }
+        obstacle.validate(index)?;
+        if !velocity.iter().all(|v| v.is_finite()) {
+            return Err(ControllerError::InvalidObstacle {
+                index,
+                field: "velocity",
+                value: format!("{velocity:?}"),
+                reason: "must be finite",
+            });
+        }
+        self.obstacles[index] = obstacle;
+        self.obstacle_velocity[index] = Vector3::from(velocity);
+        Ok(())
+    }
+
+    /// Obstacle `index`'s velocity (m/s), as last set by [`Controller::set_obstacle`].
+    pub fn obstacle_velocity(&self, index: usize) -> Option<Vector3<f64>> {
+        (index < self.obstacles.len()).then(|| self.obstacle_velocity[index])
     }
     /// `k_C` of (54) in use.
     pub fn k_c(&self) -> f64 {
@@ -545,9 +589,15 @@ impl<const N: usize> Controller<N> {
         let rec = &mut st.rec;
         rec.obstacles = self.obstacles.len();
         for (i, o) in self.obstacles.iter().enumerate() {
+            // The barrier in the obstacle's frame: the tool's velocity relative to it (a
+            // static obstacle's is 0, and `v − 0 = v` to the bit).
+            let rel = BarrierState {
+                v: bs.v - self.obstacle_velocity[i],
+                ..bs
+            };
             let mut row = match o {
-                Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &bs),
-                other => shape_row(other, 0.0, s.a_br, s.gamma, s.z, s.form, &bs),
+                Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &rel),
+                other => shape_row(other, 0.0, s.a_br, s.gamma, s.z, s.form, &rel),
             };
             tighten(&mut row, &bs, &self.torque_error, s.robust_gamma);
             self.obstacle_dr[i] = row.vdot_coefficient;
@@ -920,6 +970,7 @@ impl<const N: usize> Controller<N> {
         rec.rho = rho;
         rec.obstacles = self.obstacles.len();
         for (i, o) in self.obstacles.iter().enumerate() {
+            let v = v - self.obstacle_velocity[i];
             let (h, d, s) = match o {
                 Obstacle::Sphere(sp) => barrier_values(sp, a_br, &rho, &v),
                 other => shape_values(other, 0.0, a_br, &rho, &v),

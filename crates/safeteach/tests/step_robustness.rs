@@ -44,12 +44,28 @@ fn the_step_allocates_nothing() {
             },
             ..Settings::default()
         };
-        let mut ctrl = Controller::new(
-            model(),
-            settings,
-            &[egg([0.0, 0.06, 0.0]), egg([0.0, -0.3, 0.0])],
-        )
-        .unwrap();
+        // Two spheres and one obstacle of every other shape near the start.
+        let (p, _) = tool_pose(&model(), &q0());
+        let at = |o: [f64; 3]| -> [f64; 3] { (p + nalgebra::Vector3::from(o)).into() };
+        let obstacles = [
+            egg([0.0, 0.06, 0.0]),
+            egg([0.0, -0.3, 0.0]),
+            Obstacle::Plane(Plane {
+                point: at([0.0, 0.0, -0.1]),
+                normal: [0.0, 0.0, 1.0],
+            }),
+            Obstacle::Capsule(Capsule {
+                a: at([0.1, -0.1, -0.2]),
+                b: at([0.1, -0.1, 0.2]),
+                radius: 0.03,
+            }),
+            Obstacle::Cuboid(Cuboid {
+                center: at([-0.15, 0.0, 0.0]),
+                half_extents: [0.05, 0.05, 0.05],
+                rotation: [0.1, 0.2, 0.3],
+            }),
+        ];
+        let mut ctrl = Controller::new(model(), settings, &obstacles).unwrap();
         let mut g = Gen(3);
         let mut statuses = std::collections::HashSet::new();
         let mut inputs = Vec::new();
@@ -77,9 +93,12 @@ fn the_step_allocates_nothing() {
             JointVec::zeros(),
             JointVec::zeros(),
         ));
+        // The first obstacle moves (`set_obstacle`, inside the measured region).
+        let moving = egg([0.0, 0.06, 0.0]);
         for inp in &inputs {
             let mut cmd = None;
             let info = measure(|| {
+                ctrl.set_obstacle(0, moving, [0.0, -0.05, 0.01]).unwrap();
                 cmd = Some(ctrl.step(inp));
             });
             assert_eq!(
