@@ -71,6 +71,12 @@ pub fn figure_data(sim: &Simulation) -> FigureData {
             .map(|k| sim.unguided_tool.get(k).map_or(last_un, |t| arr(&t.rho)))
             .collect(),
         obstacles: sim.obstacles.iter().take(m).copied().collect(),
+        obstacle_velocities: sim
+            .obstacle_velocities
+            .iter()
+            .take(m)
+            .map(|v| [v.x, v.y, v.z])
+            .collect(),
         h: (0..m)
             .map(|i| sim.guided_tool.iter().map(|t| t.h[i]).collect())
             .collect(),

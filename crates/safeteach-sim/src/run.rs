@@ -94,6 +94,14 @@ pub fn run(sc: &Scenario, opt: &RunOptions) -> Result<RunResult, ControllerError
     for k in 0..steps {
         let t = k as f64 * dt;
         let reference = sc.trajectory.at(t);
+        // Moving obstacles: their pose and velocity now.
+        if opt.with_filter {
+            for (i, v) in sc.obstacle_velocities.iter().enumerate() {
+                if *v != Vector3::zeros() {
+                    ctrl.set_obstacle(i, sc.obstacle_at(i, t), (*v).into())?;
+                }
+            }
+        }
         // The operator acts on the plant's true tool.
         let (q, qd) = (plant.q, plant.qd);
         let (rho, v, jac) = plant.tool_kinematics();

@@ -90,6 +90,9 @@ impl Default for RobotSpec {
 /// | `capsule` | `a` \| `a_from_start`, `b` \| `b_from_start`, `radius` |
 /// | `box` | `center` \| `center_from_start`, `half_extents`, `rotation = [roll, pitch, yaw]` (rad, `R = Rz·Ry·Rx`, default 0) |
 /// | `plane` | `point` \| `point_from_start`, `normal` (towards the free side; normalised on load) |
+///
+/// Any shape may have `velocity = [vx, vy, vz]` (m/s): it translates at that velocity from
+/// t = 0 (its position fields give it at t = 0).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
@@ -136,6 +139,10 @@ pub struct ObstacleSpec {
     /// A plane's normal, towards the free side (any length > 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub normal: Option<[f64; 3]>,
+    /// Any shape: translates at this constant velocity (m/s, base frame) from t = 0, and the
+    /// controller is told its pose and velocity every period (`Controller::set_obstacle`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<[f64; 3]>,
 }
 
 impl ObstacleSpec {
@@ -349,8 +356,11 @@ pub struct Scenario {
     pub start_position: Vector3<f64>,
     /// Tool start orientation.
     pub start_orientation: UnitQuaternion<f64>,
-    /// Obstacles.
+    /// Obstacles, at t = 0.
     pub obstacles: Vec<Obstacle>,
+    /// Each obstacle's velocity (m/s, base frame; 0 for a fixed one): obstacle `i` at time `t`
+    /// is `obstacles[i].translated(&(obstacle_velocities[i] * t))`.
+    pub obstacle_velocities: Vec<Vector3<f64>>,
     /// Reference trajectory.
     pub trajectory: Trajectory,
     /// Operator.
@@ -618,6 +628,20 @@ fn check_array_lengths(
 }
 
 impl Scenario {
+    /// Obstacle `i` at time `t` (s): moved by its velocity times `t`.
+    pub fn obstacle_at(&self, i: usize, t: f64) -> Obstacle {
+        let v = self
+            .obstacle_velocities
+            .get(i)
+            .copied()
+            .unwrap_or_else(Vector3::zeros);
+        if v == Vector3::zeros() {
+            self.obstacles[i]
+        } else {
+            self.obstacles[i].translated(&(v * t))
+        }
+    }
+
     /// The built-in egg experiment.
     pub fn egg() -> Result<Self, ScenarioError> {
         Self::from_str(EGG_TOML, EGG_SOURCE, None)
@@ -787,8 +811,12 @@ impl Scenario {
             ));
         }
         let mut obstacles = Vec::new();
+        let mut obstacle_velocities = Vec::new();
         for (i, o) in file.obstacles.iter().enumerate() {
             let ob = resolve_obstacle(&src, i, o, &start_position)?;
+            let vel = o.velocity.unwrap_or([0.0; 3]);
+            finite(&src, &format!("obstacles[{i}].velocity"), &vel)?;
+            obstacle_velocities.push(Vector3::from(vel));
             let sd = signed_distance(&ob, &start_position);
             if sd.phi <= 0.0 && !file.allow_unsafe_start {
                 let what = match ob {
@@ -1021,6 +1049,7 @@ impl Scenario {
             start_position,
             start_orientation,
             obstacles,
+            obstacle_velocities,
             trajectory: Trajectory::new(waypoints),
             operator,
             friction,

@@ -5,6 +5,7 @@ use crate::output::OutputError;
 use crate::run::{run, RunOptions, RunResult};
 use crate::scenario::Scenario;
 use crate::truth::{tool_states, ToolState};
+use nalgebra::Vector3;
 use safeteach::{DynamicsForm, Obstacle, Settings};
 use std::time::Instant;
 
@@ -21,6 +22,8 @@ pub struct Simulation {
     pub unguided_tool: Vec<ToolState>,
     /// The obstacles.
     pub obstacles: Vec<Obstacle>,
+    /// Their velocities (m/s; 0 for a fixed obstacle), as in [`Scenario::obstacle_velocities`].
+    pub obstacle_velocities: Vec<Vector3<f64>>,
     /// The controller settings both runs used.
     pub settings: Settings,
     /// Wall time of [`simulate`] (both runs in parallel, plus the tool states) (s).
@@ -92,12 +95,14 @@ pub fn simulate(
         &scenario.plant_model,
         &guided.samples,
         &obstacles,
+        &scenario.obstacle_velocities,
         settings.a_br,
     );
     let unguided_tool = tool_states(
         &scenario.plant_model,
         &unguided.samples,
         &obstacles,
+        &scenario.obstacle_velocities,
         settings.a_br,
     );
     Ok(Simulation {
@@ -106,6 +111,7 @@ pub fn simulate(
         guided_tool,
         unguided_tool,
         obstacles,
+        obstacle_velocities: scenario.obstacle_velocities.clone(),
         settings,
         wall_s: start.elapsed().as_secs_f64(),
     })

@@ -58,6 +58,7 @@ pub fn tool_states(
     model: &Model<6>,
     samples: &[Sample],
     obstacles: &[Obstacle],
+    velocities: &[Vector3<f64>],
     a_br: f64,
 ) -> Vec<ToolState> {
     let mut data = Data::new(model);
@@ -75,7 +76,16 @@ pub fn tool_states(
                 margin: [0.0; MAX_OBSTACLES],
                 h: [0.0; MAX_OBSTACLES],
             };
-            for (i, o) in obstacles.iter().enumerate().take(MAX_OBSTACLES) {
+            for (i, o0) in obstacles.iter().enumerate().take(MAX_OBSTACLES) {
+                // A moving obstacle where it was at the sample's time, and the tool's velocity
+                // relative to it.
+                let vo = velocities.get(i).copied().unwrap_or_else(Vector3::zeros);
+                let (moved, v) = if vo == Vector3::zeros() {
+                    (*o0, v)
+                } else {
+                    (o0.translated(&(vo * s.record.time)), v - vo)
+                };
+                let o = &moved;
                 let sd = signed_distance(o, &rho);
                 st.distance[i] = sd.distance;
                 st.margin[i] = sd.phi;
@@ -193,6 +203,7 @@ impl RunTruth {
             &scenario.plant_model,
             &run.samples,
             &scenario.obstacles,
+            &scenario.obstacle_velocities,
             scenario.file.controller.a_br,
         );
         RunTruth::from_tools(

@@ -156,6 +156,7 @@ fn synthetic(n: usize) -> FigureData {
             center: CENTRE,
             safety_distance: DS,
         })],
+        obstacle_velocities: Vec::new(),
         h: vec![h0],
         fext,
         k_diag,
@@ -473,6 +474,8 @@ fn every_obstacle_shape_is_drawn() {
     for _ in 0..3 {
         d.h.push(d.h[0].iter().map(|h| h + 0.3).collect());
     }
+    // The capsule moves (drawn where it starts and where it ends).
+    d.obstacle_velocities = vec![[0.0; 3], [0.0, 0.05, 0.0]];
     let dir = out_dir("shapes");
     let files = write_figures(&d, &dir).unwrap();
     assert_eq!(files.len(), 8);

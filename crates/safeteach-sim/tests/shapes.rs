@@ -9,6 +9,7 @@ use safeteach::{Obstacle, StepStatus};
 use safeteach_dynamics::{forward_kinematics, Data};
 mod common;
 use common::{egg_edited_run, run_untimed};
+use safeteach_sim::run::RunResult;
 use safeteach_sim::scenario::{Scenario, EGG_TOML};
 use safeteach_sim::truth::SAFE_TOLERANCE_M;
 
@@ -71,8 +72,8 @@ fn bad_obstacle_fields_name_the_field_and_the_value() {
             &["obstacles[0].normal", "needs"],
         ),
         (
-            "[[obstacles]]\nshape = \"plane\"\npoint_from_start = [0.0, 0.0, -0.1]\nnormal = [0.0, 0.0, 1.0]\nvelocity = [0.1, 0.0, 0.0]\n",
-            &["velocity"],
+            "[[obstacles]]\nshape = \"plane\"\npoint_from_start = [0.0, 0.0, -0.1]\nnormal = [0.0, 0.0, 1.0]\nvelocity = [0.1, nan, 0.0]\n",
+            &["obstacles[0].velocity"],
         ),
     ];
     for (toml, want) in cases {
@@ -139,6 +140,41 @@ fn radius_is_the_former_safety_distance_and_normals_are_normalised() {
     assert_eq!(pl.normal, [0.0, 0.0, 1.0]);
 }
 
+/// The closed-loop checks of a run: no step faulted, and the tool, by forward kinematics of
+/// the logged `q`, was outside every obstacle (where it was at that step) within
+/// `SAFE_TOLERANCE_M`. Returns the closest approach per obstacle (m) and the number of
+/// constrained steps.
+fn kept_out(name: &str, sc: &Scenario, r: &RunResult) -> (Vec<f64>, usize) {
+    assert!(r.plant_failure.is_none(), "{name}: plant failure");
+    let m = &sc.model;
+    let mut d = Data::new(m);
+    let mut closest = vec![f64::INFINITY; sc.obstacles.len()];
+    let mut active = 0;
+    for s in &r.samples {
+        let t = s.record.time;
+        assert!(
+            !matches!(s.record.status, StepStatus::Fault(_)),
+            "{name}: {} at t = {t}",
+            s.record.status
+        );
+        if s.record.status == StepStatus::Constrained {
+            active += 1;
+        }
+        forward_kinematics(m, &mut d, &s.q);
+        let rho: Vector3<f64> = d.o_t_ee.translation.vector;
+        for (i, c) in closest.iter_mut().enumerate() {
+            let phi = signed_distance(&sc.obstacle_at(i, t), &rho).phi;
+            *c = c.min(phi);
+            assert!(
+                phi >= -SAFE_TOLERANCE_M,
+                "{name}: {:.2} mm inside obstacle {i} at t = {t}",
+                -phi * 1e3
+            );
+        }
+    }
+    (closest, active)
+}
+
 /// The egg experiment with the egg replaced by each shape: the operator pushes toward it
 /// (`target = { obstacle = 0 }`, 80 N through a 400 N/m spring). No step faults, the barrier
 /// row is active, and the tool's signed distance to the shape, by forward kinematics of the
@@ -160,31 +196,8 @@ fn every_shape_keeps_the_pushed_tool_out() {
         ),
     ] {
         let (sc, r) = egg_edited_run(&[(EGG_OBSTACLE, toml)], name);
-        assert!(r.plant_failure.is_none(), "{name}");
-        let m = &sc.model;
-        let mut d = Data::new(m);
-        let (mut closest, mut active) = (f64::INFINITY, 0);
-        for s in &r.samples {
-            assert!(
-                !matches!(s.record.status, StepStatus::Fault(_)),
-                "{name}: {} at t = {}",
-                s.record.status,
-                s.record.time
-            );
-            if matches!(s.record.status, StepStatus::Constrained) {
-                active += 1;
-            }
-            forward_kinematics(m, &mut d, &s.q);
-            let rho: Vector3<f64> = d.o_t_ee.translation.vector;
-            let phi = signed_distance(&sc.obstacles[0], &rho).phi;
-            closest = closest.min(phi);
-            assert!(
-                phi >= -SAFE_TOLERANCE_M,
-                "{name}: {:.2} mm inside at t = {}",
-                -phi * 1e3,
-                s.record.time
-            );
-        }
+        let (closest, active) = kept_out(name, &sc, &r);
+        let closest = closest[0];
         println!("{name}: closest {:+.2} mm, {active} constrained steps", closest * 1e3);
         assert!(active > 100, "{name}: the barrier was active on {active} steps only");
         // The push brought the tool near: the barrier, not the distance, kept it out.
@@ -202,29 +215,36 @@ fn the_cell_keeps_every_obstacle_out() {
     let sc = Scenario::from_path(std::path::Path::new(path)).unwrap();
     assert_eq!(sc.obstacles.len(), 5);
     let r = run_untimed(&sc);
-    let m = &sc.model;
-    let mut d = Data::new(m);
-    let mut closest = [f64::INFINITY; 5];
-    for s in &r.samples {
-        assert!(!matches!(s.record.status, StepStatus::Fault(_)));
-        forward_kinematics(m, &mut d, &s.q);
-        let rho: Vector3<f64> = d.o_t_ee.translation.vector;
-        for (i, o) in sc.obstacles.iter().enumerate() {
-            let phi = signed_distance(o, &rho).phi;
-            closest[i] = closest[i].min(phi);
-            assert!(
-                phi >= -SAFE_TOLERANCE_M,
-                "obstacle {i}: {phi} at t = {}",
-                s.record.time
-            );
-        }
-    }
+    let (closest, _) = kept_out("cell", &sc, &r);
     println!(
         "closest per obstacle (mm): {:?}",
-        closest.map(|c| (c * 1e3).round())
+        closest
+            .iter()
+            .map(|c| (c * 1e3).round())
+            .collect::<Vec<_>>()
     );
     assert!(closest[0] < 0.03 && closest[4] < 0.03, "{closest:?}");
     let verdict =
         safeteach_sim::summary::passivity(&r.samples, sc.file.controller.tank.lower_bound);
     assert!(verdict.value, "{}", verdict.reason);
+}
+
+/// A moving obstacle from the scenario file: the egg (`velocity`) slides at 3 cm/s onto the
+/// reference's path while the operator pulls the tool toward where it started. Checked at every
+/// step against where the egg was then: no fault, the tool outside within 1 mm, the row active.
+#[test]
+fn a_moving_egg_from_the_scenario_file_is_kept_out() {
+    let toml = "[[obstacles]]\nshape = \"sphere\"\ncenter_from_start = [-0.1, 0.2, 0.05]\nradius = 0.05\nvelocity = [0.03, 0.0, 0.0]\n";
+    let (sc, r) = egg_edited_run(&[(EGG_OBSTACLE, toml)], "moving-egg");
+    assert_eq!(sc.obstacle_velocities[0], Vector3::new(0.03, 0.0, 0.0));
+    let (closest, active) = kept_out("moving egg", &sc, &r);
+    let closest = closest[0];
+    println!(
+        "moving egg: closest {:+.2} mm, {active} constrained steps",
+        closest * 1e3
+    );
+    assert!(
+        active > 100 && closest < 0.03,
+        "{active} steps, {closest} m"
+    );
 }

@@ -531,6 +531,30 @@ pub enum Obstacle {
 }
 
 impl Obstacle {
+    /// The same obstacle moved by `offset` (m, base frame).
+    pub fn translated(&self, offset: &nalgebra::Vector3<f64>) -> Obstacle {
+        let sh = |p: [f64; 3]| -> [f64; 3] { (nalgebra::Vector3::from(p) + offset).into() };
+        match *self {
+            Obstacle::Sphere(s) => Obstacle::Sphere(Sphere {
+                center: sh(s.center),
+                ..s
+            }),
+            Obstacle::Plane(p) => Obstacle::Plane(Plane {
+                point: sh(p.point),
+                ..p
+            }),
+            Obstacle::Capsule(c) => Obstacle::Capsule(Capsule {
+                a: sh(c.a),
+                b: sh(c.b),
+                ..c
+            }),
+            Obstacle::Cuboid(b) => Obstacle::Cuboid(Cuboid {
+                center: sh(b.center),
+                ..b
+            }),
+        }
+    }
+
     /// Checks the obstacle; `index` names it in the error.
     pub fn validate(&self, index: usize) -> Result<(), ControllerError> {
         let err = |field: &'static str, value: String, reason: &'static str| {

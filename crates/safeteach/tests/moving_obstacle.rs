@@ -40,26 +40,7 @@ fn set_obstacle_checks_its_input_and_keeps_the_obstacle_on_error() {
 
 /// The obstacle at time `t`: `o` translated by `v t`.
 fn moved(o: &Obstacle, v: &Vector3<f64>, t: f64) -> Obstacle {
-    let sh = |p: [f64; 3]| -> [f64; 3] { (Vector3::from(p) + v * t).into() };
-    match *o {
-        Obstacle::Sphere(s) => Obstacle::Sphere(Sphere {
-            center: sh(s.center),
-            ..s
-        }),
-        Obstacle::Cuboid(b) => Obstacle::Cuboid(Cuboid {
-            center: sh(b.center),
-            ..b
-        }),
-        Obstacle::Capsule(c) => Obstacle::Capsule(Capsule {
-            a: sh(c.a),
-            b: sh(c.b),
-            ..c
-        }),
-        Obstacle::Plane(p) => Obstacle::Plane(Plane {
-            point: sh(p.point),
-            ..p
-        }),
-    }
+    o.translated(&(v * t))
 }
 
 /// Runs the arm holding its start pose while `o` moves at `v` for `steps` periods, the

@@ -2,7 +2,7 @@
 //! wireframe, the x–y and x–z projections (equal aspect) and the distance ‖ρ − ρ_o‖ − D_s over time.
 
 use super::outline::{hull, outline};
-use super::prepared::{gap, obstacle_points, path_frame, Prepared};
+use super::prepared::{drawn, gap, obstacle_at, obstacle_points, path_frame, Prepared};
 use crate::plot::axes::{decimals_for, grid, range_with_margin, tick};
 use crate::plot::colors::{C_GUIDED, C_OBSTACLES, C_SHADOW, C_SPHERE, C_UNPERTURBED};
 use crate::plot::decimate::{thin_pixels, thin_points};
@@ -219,7 +219,7 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
 
     // Shadows on the floor plane (robot z = lower end of the z range) give a sense of depth.
     let (mid, half) = path_frame(d);
-    for o in &d.obstacles {
+    for o in &drawn(d) {
         let ring: Vec<[f64; 3]> = match o {
             Obstacle::Sphere(s) => circle2(s.center[0], s.center[1], s.safety_distance, 64)
                 .into_iter()
@@ -251,7 +251,7 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
     ))?;
 
     // Obstacles as wireframes.
-    for o in &d.obstacles {
+    for o in &drawn(d) {
         let rings = match o {
             Obstacle::Sphere(s) => sphere_wireframe(&s.center, s.safety_distance),
             other => outline(other, &mid, half),
@@ -402,7 +402,7 @@ fn draw_projection<DB: DrawingBackend>(
     .draw()?;
 
     let (mid, half) = path_frame(d);
-    for o in &d.obstacles {
+    for o in &drawn(d) {
         let ring = match o {
             Obstacle::Sphere(sp) => circle2(sp.center[0], sp.center[axis], sp.safety_distance, 96),
             // A plane seen face-on would cover the view: only planes seen edge-on are drawn.
@@ -511,12 +511,14 @@ fn draw_gap<DB: DrawingBackend>(panel: &DrawingArea<DB, Shift>, p: &Prepared) ->
     let gaps: Vec<Vec<(f64, f64)>> = d
         .obstacles
         .iter()
-        .map(|o| p.series(|i| gap(&d.rho[i], o) * 1e3))
+        .enumerate()
+        .map(|(k, _)| p.series(|i| gap(&d.rho[i], &obstacle_at(d, k, i)) * 1e3))
         .collect();
     let gaps_un: Vec<Vec<(f64, f64)>> = d
         .obstacles
         .iter()
-        .map(|o| p.series(|i| gap(&d.rho_un[i], o) * 1e3))
+        .enumerate()
+        .map(|(k, _)| p.series(|i| gap(&d.rho_un[i], &obstacle_at(d, k, i)) * 1e3))
         .collect();
     let all = gaps.iter().chain(&gaps_un).flatten().map(|q| q.1);
     let (y0, y1) = range_with_margin(all.chain([0.0]), 0.06);

@@ -47,8 +47,12 @@ pub struct FigureData {
     pub rho: Vec<[f64; 3]>,
     /// Tool position ρ_un of the unperturbed twin run (no operator) (m), base frame, one per step.
     pub rho_un: Vec<[f64; 3]>,
-    /// Obstacles, as the controller has them (m, base frame).
+    /// Obstacles, as the controller has them at t = 0 (m, base frame).
     pub obstacles: Vec<safeteach::Obstacle>,
+    /// Velocity of each obstacle (m/s); empty or shorter than `obstacles`: the rest are fixed.
+    /// A moving obstacle is drawn where it starts and where it ends, and the distances are
+    /// taken to where it is at each step.
+    pub obstacle_velocities: Vec<[f64; 3]>,
     /// Barrier value h of eq. (31) per obstacle per step, `h[obstacle][step]` (m/s).
     pub h: Vec<Vec<f64>>,
     /// True external wrench at the tool, `[F_x, F_y, F_z` (N)`, M_x, M_y, M_z` (Nm)`]`, one per step.

@@ -46,13 +46,33 @@ pub(super) fn gap(p: &[f64; 3], o: &Obstacle) -> f64 {
     }
 }
 
-fn closest_approach(path: &[[f64; 3]], obstacle: &Obstacle) -> Closest {
+/// Obstacle `k` at step `i`: moved by its velocity times `t[i]`.
+pub(super) fn obstacle_at(d: &FigureData, k: usize, i: usize) -> Obstacle {
+    match d.obstacle_velocities.get(k) {
+        Some(v) if *v != [0.0; 3] => d.obstacles[k].translated(&(Vector3::from(*v) * d.t[i])),
+        _ => d.obstacles[k],
+    }
+}
+
+/// The obstacles as drawn: each where it starts, and a moving one also where it ends.
+pub(super) fn drawn(d: &FigureData) -> Vec<Obstacle> {
+    let last = d.t.len().saturating_sub(1);
+    let mut v = d.obstacles.clone();
+    for k in 0..d.obstacles.len() {
+        if d.obstacle_velocities.get(k).is_some_and(|v| *v != [0.0; 3]) {
+            v.push(obstacle_at(d, k, last));
+        }
+    }
+    v
+}
+
+fn closest_approach(d: &FigureData, path: &[[f64; 3]], k: usize) -> Closest {
     let mut best = Closest {
         index: 0,
         gap: f64::INFINITY,
     };
     for (i, p) in path.iter().enumerate() {
-        let g = gap(p, obstacle);
+        let g = gap(p, &obstacle_at(d, k, i));
         if g < best.gap {
             best = Closest { index: i, gap: g };
         }
@@ -73,12 +93,14 @@ impl<'a> Prepared<'a> {
         let closest: Vec<_> = d
             .obstacles
             .iter()
-            .map(|o| closest_approach(&d.rho, o))
+            .enumerate()
+            .map(|(k, _)| closest_approach(d, &d.rho, k))
             .collect();
         let closest_un: Vec<_> = d
             .obstacles
             .iter()
-            .map(|o| closest_approach(&d.rho_un, o))
+            .enumerate()
+            .map(|(k, _)| closest_approach(d, &d.rho_un, k))
             .collect();
         let must: Vec<usize> = closest.iter().chain(&closest_un).map(|c| c.index).collect();
         let extent = bounding_span(d);
@@ -143,7 +165,7 @@ pub(super) fn path_frame(d: &FigureData) -> ([f64; 3], f64) {
 pub(super) fn obstacle_points(d: &FigureData) -> Vec<[f64; 3]> {
     let (mid, half) = path_frame(d);
     let mut v = Vec::new();
-    for o in &d.obstacles {
+    for o in &drawn(d) {
         match o {
             Obstacle::Sphere(s) => {
                 let (c, r) = (s.center, s.safety_distance);
