@@ -268,3 +268,43 @@ fn a_key_draws_from_its_own_fixed_stream_of_the_run_seed() {
     let expected: f64 = rng.random_range(0.0..=2.0);
     assert_eq!(drawn.plant.payload.unwrap().mass, expected);
 }
+
+/// The cell's sweep moves every obstacle by its own draw, whatever its shape: a capsule's two
+/// ends and a plane's point by the same offset, and the drawn file replays as a scenario.
+#[test]
+fn obstacle_offset_moves_every_shape_by_its_own_draw() {
+    let text = include_str!("../../../scenarios/cell.toml");
+    let file: ScenarioFile = toml::from_str(text).unwrap();
+    let drawn = draw(&file, run_seed(1, 0)).expect("draw");
+    let base = file.obstacles.clone();
+    let mut offsets = Vec::new();
+    for (o, b) in drawn.obstacles.iter().zip(&base) {
+        let mut o = o.clone();
+        let mut b = b.clone();
+        let moved: Vec<[f64; 3]> = o.positions_mut().map(|p| *p).collect();
+        let before: Vec<[f64; 3]> = b.positions_mut().map(|p| *p).collect();
+        assert_eq!(moved.len(), before.len(), "{}", o.shape);
+        let d: Vec<[f64; 3]> = moved
+            .iter()
+            .zip(&before)
+            .map(|(m, p)| std::array::from_fn(|k| m[k] - p[k]))
+            .collect();
+        // Every position of one obstacle moves by the same offset, within ±2 cm.
+        for x in &d {
+            for k in 0..3 {
+                assert!(
+                    (x[k] - d[0][k]).abs() < 1e-12 && x[k].abs() <= 0.02,
+                    "{}: {d:?}",
+                    o.shape
+                );
+            }
+        }
+        offsets.push(d[0]);
+    }
+    // Each obstacle has its own draw.
+    for i in 1..offsets.len() {
+        assert_ne!(offsets[i], offsets[0]);
+    }
+    let text = toml::to_string(&drawn).unwrap();
+    Scenario::from_str(&text, "drawn-cell.toml", None).expect("the drawn cell replays");
+}
