@@ -7,7 +7,7 @@ use crate::sensors::{SensorSettings, MAX_DELAY};
 use crate::trajectory::{Trajectory, Waypoint};
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach::barrier::shape::signed_distance;
-use safeteach::{Capsule, Cuboid, Obstacle, Plane, Settings, Sphere};
+use safeteach::{Capsule, ControllerError, Cuboid, Obstacle, Plane, Settings, Sphere};
 use safeteach_dynamics::{
     forward_kinematics, panda, Body, Chain, Data, InertiaPolicy, JointVec, LoadOptions, Model,
 };
@@ -396,7 +396,7 @@ fn resolve_obstacle(
         reason,
     };
     // Which fields each shape takes; any other given field is an error.
-    let given: [(&str, bool); 11] = [
+    let given: [(&str, bool); 12] = [
         ("center", o.center.is_some()),
         ("center_from_start", o.center_from_start.is_some()),
         ("radius", o.radius.is_some()),
@@ -408,6 +408,7 @@ fn resolve_obstacle(
         ("rotation", o.rotation.is_some()),
         ("point", o.point.is_some()),
         ("point_from_start", o.point_from_start.is_some()),
+        ("normal", o.normal.is_some()),
     ];
     let takes: &[&str] = match o.shape.as_str() {
         "sphere" => &["center", "center_from_start", "radius"],
@@ -433,16 +434,6 @@ fn resolve_obstacle(
             ));
         }
     }
-    if o.normal.is_some() && o.shape != "plane" {
-        return Err(inv(
-            &f("normal"),
-            format!(
-                "does not apply to a {} (it takes {})",
-                o.shape,
-                takes.join(", ")
-            ),
-        ));
-    }
     // A position given absolutely or relative to the start, exactly one of the two.
     let pos = |name: &str, abs: Option<[f64; 3]>, rel: Option<[f64; 3]>| {
         let p = match (abs, rel) {
@@ -458,68 +449,59 @@ fn resolve_obstacle(
         finite(src, &f(name), p.as_slice())?;
         Ok(p)
     };
-    let positive = |name: &str, v: Option<f64>| match v {
-        Some(x) if x.is_finite() && x > 0.0 => Ok(x),
-        Some(x) => Err(inv(&f(name), format!("must be finite and > 0, got {x}"))),
-        None => Err(inv(&f(name), format!("a {} needs `{name}`", o.shape))),
+    let required = |name: &str, v: Option<f64>| {
+        v.ok_or_else(|| inv(&f(name), format!("a {} needs `{name}`", o.shape)))
     };
-    Ok(match o.shape.as_str() {
+    let ob = match o.shape.as_str() {
         "sphere" => Obstacle::Sphere(Sphere {
             center: pos("center", o.center, o.center_from_start)?.into(),
-            safety_distance: positive("radius", o.radius)?,
+            safety_distance: required("radius", o.radius)?,
         }),
-        "capsule" => {
-            let a = pos("a", o.a, o.a_from_start)?;
-            let b = pos("b", o.b, o.b_from_start)?;
-            if (b - a).norm() <= 1e-9 {
-                return Err(inv(
-                    &f("b"),
-                    format!(
-                        "equals `a` ({:?}): a capsule of zero length is a sphere; use shape = \"sphere\"",
-                        <[f64; 3]>::from(a)
-                    ),
-                ));
-            }
-            Obstacle::Capsule(Capsule {
-                a: a.into(),
-                b: b.into(),
-                radius: positive("radius", o.radius)?,
-            })
-        }
-        "box" => {
-            let center = pos("center", o.center, o.center_from_start)?;
-            let e = o
+        "capsule" => Obstacle::Capsule(Capsule {
+            a: pos("a", o.a, o.a_from_start)?.into(),
+            b: pos("b", o.b, o.b_from_start)?.into(),
+            radius: required("radius", o.radius)?,
+        }),
+        "box" => Obstacle::Cuboid(Cuboid {
+            center: pos("center", o.center, o.center_from_start)?.into(),
+            half_extents: o
                 .half_extents
-                .ok_or_else(|| inv(&f("half_extents"), "a box needs `half_extents`".into()))?;
-            if !e.iter().all(|x| x.is_finite() && *x > 0.0) {
-                return Err(inv(
-                    &f("half_extents"),
-                    format!("each must be finite and > 0, got {e:?}"),
-                ));
-            }
-            let rotation = o.rotation.unwrap_or([0.0; 3]);
-            finite(src, &f("rotation"), &rotation)?;
-            Obstacle::Cuboid(Cuboid {
-                center: center.into(),
-                half_extents: e,
-                rotation,
-            })
-        }
-        _ => {
-            let point = pos("point", o.point, o.point_from_start)?;
-            let n = o
+                .ok_or_else(|| inv(&f("half_extents"), "a box needs `half_extents`".into()))?,
+            rotation: o.rotation.unwrap_or([0.0; 3]),
+        }),
+        _ => Obstacle::Plane(Plane {
+            point: pos("point", o.point, o.point_from_start)?.into(),
+            normal: o
                 .normal
-                .ok_or_else(|| inv(&f("normal"), "a plane needs `normal`".into()))?;
-            finite(src, &f("normal"), &n)?;
-            let len = Vector3::from(n).norm();
-            if len.is_nan() || len <= 1e-12 {
-                return Err(inv(&f("normal"), format!("must be non-zero, got {n:?}")));
+                .ok_or_else(|| inv(&f("normal"), "a plane needs `normal`".into()))?,
+        }),
+    };
+    // Sizes, the capsule's length, the normal: the controller's own checks, with the field
+    // named as in the file (a sphere's `safety_distance` is the file's `radius`).
+    if let Err(e) = ob.validate(i) {
+        return Err(match e {
+            ControllerError::InvalidObstacle {
+                field,
+                value,
+                reason,
+                ..
+            } => {
+                let field = if field == "safety_distance" {
+                    "radius"
+                } else {
+                    field
+                };
+                inv(&f(field), format!("{reason}, got {value}"))
             }
-            Obstacle::Plane(Plane {
-                point: point.into(),
-                normal: (Vector3::from(n) / len).into(),
-            })
-        }
+            other => inv(&f("shape"), other.to_string()),
+        });
+    }
+    Ok(match ob {
+        Obstacle::Plane(p) => Obstacle::Plane(Plane {
+            normal: Vector3::from(p.normal).normalize().into(),
+            ..p
+        }),
+        other => other,
     })
 }
 
@@ -630,16 +612,7 @@ fn check_array_lengths(
 impl Scenario {
     /// Obstacle `i` at time `t` (s): moved by its velocity times `t`.
     pub fn obstacle_at(&self, i: usize, t: f64) -> Obstacle {
-        let v = self
-            .obstacle_velocities
-            .get(i)
-            .copied()
-            .unwrap_or_else(Vector3::zeros);
-        if v == Vector3::zeros() {
-            self.obstacles[i]
-        } else {
-            self.obstacles[i].translated(&(v * t))
-        }
+        self.obstacles[i].translated(&(self.obstacle_velocities[i] * t))
     }
 
     /// The built-in egg experiment.

@@ -91,20 +91,8 @@ pub fn simulate(
     })??;
     let settings = scenario.file.controller.clone();
     let obstacles = scenario.obstacles.clone();
-    let guided_tool = tool_states(
-        &scenario.plant_model,
-        &guided.samples,
-        &obstacles,
-        &scenario.obstacle_velocities,
-        settings.a_br,
-    );
-    let unguided_tool = tool_states(
-        &scenario.plant_model,
-        &unguided.samples,
-        &obstacles,
-        &scenario.obstacle_velocities,
-        settings.a_br,
-    );
+    let guided_tool = tool_states(scenario, &guided.samples);
+    let unguided_tool = tool_states(scenario, &unguided.samples);
     Ok(Simulation {
         guided,
         unguided,

@@ -23,7 +23,7 @@ use nalgebra::Vector3;
 use safeteach::barrier::shape::{shape_values, signed_distance};
 use safeteach::barrier::sphere::barrier_value;
 use safeteach::{Obstacle, StepStatus, MAX_OBSTACLES};
-use safeteach_dynamics::{forward_kinematics_velocity, Data, Model};
+use safeteach_dynamics::{forward_kinematics_velocity, Data};
 use std::fmt;
 
 /// Tolerance of the safety verdict: a step closer than `D_s − SAFE_TOLERANCE_M` to an obstacle's
@@ -51,16 +51,13 @@ pub struct ToolState {
     pub h: [f64; MAX_OBSTACLES],
 }
 
-/// The true tool state of every sample: forward kinematics of `model` (the plant's) at the
-/// sample's `(q, q̇)`, distances and barrier values `h` (31) with the class-K gain `a_br`, for the
-/// first [`MAX_OBSTACLES`] obstacles.
-pub fn tool_states(
-    model: &Model<6>,
-    samples: &[Sample],
-    obstacles: &[Obstacle],
-    velocities: &[Vector3<f64>],
-    a_br: f64,
-) -> Vec<ToolState> {
+/// The true tool state of every sample of a run of `scenario`: forward kinematics of its plant's
+/// model at the sample's `(q, q̇)`, and to the first [`MAX_OBSTACLES`] obstacles, each where it
+/// was at the sample's time ([`Scenario::obstacle_at`]), the distance and the barrier value `h`
+/// (31) of the tool's velocity relative to it, with the scenario's `a_br`.
+pub fn tool_states(scenario: &Scenario, samples: &[Sample]) -> Vec<ToolState> {
+    let model = &scenario.plant_model;
+    let a_br = scenario.file.controller.a_br;
     let mut data = Data::new(model);
     samples
         .iter()
@@ -76,20 +73,13 @@ pub fn tool_states(
                 margin: [0.0; MAX_OBSTACLES],
                 h: [0.0; MAX_OBSTACLES],
             };
-            for (i, o0) in obstacles.iter().enumerate().take(MAX_OBSTACLES) {
-                // A moving obstacle where it was at the sample's time, and the tool's velocity
-                // relative to it.
-                let vo = velocities.get(i).copied().unwrap_or_else(Vector3::zeros);
-                let (moved, v) = if vo == Vector3::zeros() {
-                    (*o0, v)
-                } else {
-                    (o0.translated(&(vo * s.record.time)), v - vo)
-                };
-                let o = &moved;
-                let sd = signed_distance(o, &rho);
+            for i in 0..scenario.obstacles.len().min(MAX_OBSTACLES) {
+                let o = scenario.obstacle_at(i, s.record.time);
+                let v = v - scenario.obstacle_velocities[i];
+                let sd = signed_distance(&o, &rho);
                 st.distance[i] = sd.distance;
                 st.margin[i] = sd.phi;
-                st.h[i] = match o {
+                st.h[i] = match &o {
                     Obstacle::Sphere(sp) => barrier_value(sp, a_br, &rho, &v),
                     other => shape_values(other, 0.0, a_br, &rho, &v).0,
                 };
@@ -112,16 +102,6 @@ pub struct Approach {
     pub obstacle: usize,
     /// Its shape's name (`sphere`, `plane`, `capsule`, `box`).
     pub shape: &'static str,
-}
-
-/// The name of an obstacle's shape, as in scenario files.
-pub fn shape_name(o: &Obstacle) -> &'static str {
-    match o {
-        Obstacle::Sphere(_) => "sphere",
-        Obstacle::Plane(_) => "plane",
-        Obstacle::Capsule(_) => "capsule",
-        Obstacle::Cuboid(_) => "box",
-    }
 }
 
 /// "the D_s sphere of obstacle 2" or "obstacle 2 (a box)"; `alone`: the only obstacle.
@@ -199,13 +179,7 @@ impl RunTruth {
     /// states ([`tool_states`]) and then [`RunTruth::from_tools`]. This is the whole ground truth
     /// of a run for callers that do not keep the per-step tool states (the sweep).
     pub fn measure(scenario: &Scenario, run: &RunResult) -> RunTruth {
-        let tools = tool_states(
-            &scenario.plant_model,
-            &run.samples,
-            &scenario.obstacles,
-            &scenario.obstacle_velocities,
-            scenario.file.controller.a_br,
-        );
+        let tools = tool_states(scenario, &run.samples);
         RunTruth::from_tools(
             &tools,
             &run.samples,
@@ -250,7 +224,7 @@ impl RunTruth {
                     step: k,
                     time_s,
                     obstacle: i,
-                    shape: shape_name(&obstacles[i]),
+                    shape: obstacles[i].shape_name(),
                 };
                 if worse(a.margin_m, truth.closest.map(|c| c.margin_m)) {
                     truth.closest = Some(a);

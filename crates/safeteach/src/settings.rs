@@ -531,6 +531,16 @@ pub enum Obstacle {
 }
 
 impl Obstacle {
+    /// Its shape's name, as in files (the serde tag): `sphere`, `plane`, `capsule`, `box`.
+    pub fn shape_name(&self) -> &'static str {
+        match self {
+            Obstacle::Sphere(_) => "sphere",
+            Obstacle::Plane(_) => "plane",
+            Obstacle::Capsule(_) => "capsule",
+            Obstacle::Cuboid(_) => "box",
+        }
+    }
+
     /// The same obstacle moved by `offset` (m, base frame).
     pub fn translated(&self, offset: &nalgebra::Vector3<f64>) -> Obstacle {
         let sh = |p: [f64; 3]| -> [f64; 3] { (nalgebra::Vector3::from(p) + offset).into() };
@@ -604,7 +614,7 @@ impl Obstacle {
                     return err(
                         "b",
                         format!("{:?}", c.b),
-                        "must differ from `a` (a capsule of zero length is a sphere)",
+                        "equals `a`: a capsule of zero length is a sphere; use a sphere",
                     );
                 }
                 if !(c.radius.is_finite() && c.radius > 0.0) {

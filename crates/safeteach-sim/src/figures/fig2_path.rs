@@ -79,12 +79,8 @@ fn sphere_wireframe(c: &[f64; 3], r: f64) -> Vec<Vec<[f64; 3]>> {
 impl Plot for Fig2<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
         let p = self.0;
-        let spheres_only =
-            p.d.obstacles
-                .iter()
-                .all(|o| matches!(o, Obstacle::Sphere(_)));
         let area = root.titled(
-            if spheres_only {
+            if p.spheres_only {
                 "Fig. 2 — path ρ(t) of the end-effector, unperturbed path ρ_un(t), and the D_s sphere"
             } else {
                 "Fig. 2 — path ρ(t) of the end-effector, unperturbed path ρ_un(t), and the obstacles"
@@ -295,13 +291,11 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
         .legend(dashed_legend!(C_UNPERTURBED, 2));
     chart
         .draw_series(none())?
-        .label(
-            if d.obstacles.iter().all(|o| matches!(o, Obstacle::Sphere(_))) {
-                "D_s sphere (floor: its shadow)"
-            } else {
-                "obstacles (floor: their shadows)"
-            },
-        )
+        .label(if p.spheres_only {
+            "D_s sphere (floor: its shadow)"
+        } else {
+            "obstacles (floor: their shadows)"
+        })
         .legend(solid_legend!(C_SPHERE, 2));
     chart
         .draw_series(none())?
@@ -328,12 +322,7 @@ fn draw_path_3d<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Prepared)
 /// "3.2 mm outside" / "1.0 mm inside" the sphere (or the box, …).
 fn fmt_gap(gap: f64, o: &Obstacle) -> String {
     let mm = gap * 1e3;
-    let what = match o {
-        Obstacle::Sphere(_) => "sphere",
-        Obstacle::Plane(_) => "plane",
-        Obstacle::Capsule(_) => "capsule",
-        Obstacle::Cuboid(_) => "box",
-    };
+    let what = o.shape_name();
     if mm >= 0.0 {
         format!("{mm:.1} mm outside the {what}")
     } else {
@@ -456,9 +445,8 @@ fn draw_projection<DB: DrawingBackend>(
 /// Distance to each sphere's surface over time, ‖ρ − ρ_o‖ − D_s in mm, guided and unperturbed.
 fn draw_gap<DB: DrawingBackend>(panel: &DrawingArea<DB, Shift>, p: &Prepared) -> DrawResult<DB> {
     let d = p.d;
-    let spheres_only = d.obstacles.iter().all(|o| matches!(o, Obstacle::Sphere(_)));
     let area = panel.titled(
-        if spheres_only {
+        if p.spheres_only {
             "distance to the sphere surface ‖ρ − ρ_o‖ − D_s"
         } else {
             "signed distance to each obstacle (spheres: ‖ρ − ρ_o‖ − D_s)"

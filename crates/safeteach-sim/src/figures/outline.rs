@@ -1,6 +1,6 @@
-//! What fig. 2 draws of an obstacle that is not a sphere (spheres keep their wireframe and
-//! circles in `fig2_path.rs`): its outline as 3-D polylines, the convex hull of their
-//! projection onto a plane of the figure, and a bounding box for the axes' ranges.
+//! What fig. 2 draws of an obstacle: its outline as 3-D polylines (for the axes' ranges of every
+//! shape, and the wireframe of all but spheres, which keep theirs and their circles in
+//! `fig2_path.rs`) and the convex hull of their projection onto a plane of the figure.
 
 use nalgebra::Vector3;
 use safeteach::Obstacle;

@@ -32,6 +32,8 @@ pub(super) struct Prepared<'a> {
     pub(super) closest_un: Vec<Closest>,
     /// Indices of the steps drawn for the 3D paths.
     pub(super) path_idx: Vec<usize>,
+    /// Every obstacle is a sphere (the paper's wording, "the D_s sphere", applies).
+    pub(super) spheres_only: bool,
 }
 
 /// The signed distance of a point to an obstacle (m): `‖p − ρ_o‖ − D_s` for a sphere.
@@ -48,10 +50,8 @@ pub(super) fn gap(p: &[f64; 3], o: &Obstacle) -> f64 {
 
 /// Obstacle `k` at step `i`: moved by its velocity times `t[i]`.
 pub(super) fn obstacle_at(d: &FigureData, k: usize, i: usize) -> Obstacle {
-    match d.obstacle_velocities.get(k) {
-        Some(v) if *v != [0.0; 3] => d.obstacles[k].translated(&(Vector3::from(*v) * d.t[i])),
-        _ => d.obstacles[k],
-    }
+    let v = d.obstacle_velocities.get(k).copied().unwrap_or([0.0; 3]);
+    d.obstacles[k].translated(&(Vector3::from(v) * d.t[i]))
 }
 
 /// The obstacles as drawn: each where it starts, and a moving one also where it ends.
@@ -112,6 +112,7 @@ impl<'a> Prepared<'a> {
             closest,
             closest_un,
             path_idx,
+            spheres_only: d.obstacles.iter().all(|o| matches!(o, Obstacle::Sphere(_))),
         }
     }
 
@@ -133,47 +134,38 @@ impl<'a> Prepared<'a> {
 
 /// Largest side of the bounding box of both paths and all obstacles (m), at least 1 mm.
 fn bounding_span(d: &FigureData) -> f64 {
+    let (lo, hi) = bounds(d.rho.iter().chain(&d.rho_un).chain(&obstacle_points(d)));
+    (0..3).map(|k| hi[k] - lo[k]).fold(1e-3, f64::max)
+}
+
+/// The smallest and largest coordinates of `points`, per axis.
+fn bounds<'p>(points: impl IntoIterator<Item = &'p [f64; 3]>) -> ([f64; 3], [f64; 3]) {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
-    for c in d.rho.iter().chain(&d.rho_un).chain(&obstacle_points(d)) {
+    for c in points {
         for k in 0..3 {
             lo[k] = lo[k].min(c[k]);
             hi[k] = hi[k].max(c[k]);
         }
     }
-    (0..3).map(|k| hi[k] - lo[k]).fold(1e-3, f64::max)
+    (lo, hi)
 }
 
 /// The centre of the guided path's bounding box and half its largest side (at least 0.15 m):
 /// where a plane's patch is drawn, and how large.
 pub(super) fn path_frame(d: &FigureData) -> ([f64; 3], f64) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for c in &d.rho {
-        for k in 0..3 {
-            lo[k] = lo[k].min(c[k]);
-            hi[k] = hi[k].max(c[k]);
-        }
-    }
+    let (lo, hi) = bounds(&d.rho);
     let mid = std::array::from_fn(|k| 0.5 * (lo[k] + hi[k]));
     let half = (0..3).map(|k| 0.5 * (hi[k] - lo[k])).fold(0.15, f64::max);
     (mid, half)
 }
 
-/// Points that bound every obstacle as drawn: a sphere's bounding-box corners, the outline of
-/// the others.
+/// Points that bound every obstacle as drawn: its outline (a sphere's three great circles reach
+/// `c ± r` on every axis exactly).
 pub(super) fn obstacle_points(d: &FigureData) -> Vec<[f64; 3]> {
     let (mid, half) = path_frame(d);
-    let mut v = Vec::new();
-    for o in &drawn(d) {
-        match o {
-            Obstacle::Sphere(s) => {
-                let (c, r) = (s.center, s.safety_distance);
-                v.push([c[0] - r, c[1] - r, c[2] - r]);
-                v.push([c[0] + r, c[1] + r, c[2] + r]);
-            }
-            other => v.extend(outline(other, &mid, half).into_iter().flatten()),
-        }
-    }
-    v
+    drawn(d)
+        .iter()
+        .flat_map(|o| outline(o, &mid, half).into_iter().flatten())
+        .collect()
 }
