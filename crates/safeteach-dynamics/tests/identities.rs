@@ -156,6 +156,18 @@ fn check_all<const N: usize>(m: &Model<N>, u: &[f64]) {
             let t0 = d.nullspace * tau;
             let acc = jac * cholesky_solve(&d, &t0);
             assert!(acc.amax() < 1e-9 * d.jacobian_condition * tau.amax());
+            // Khatib's μ = C_ξ: for a joint velocity without null-space part, q̇ = J̄ ξ̇,
+            // M_ξ⁻¹ C_ξ ξ̇ (from the Coriolis matrix and the matrix J̇) equals J M⁻¹ C q̇ − J̇ q̇
+            // (from RNEA and the bias acceleration), two independent paths.
+            let qd_task = d.jacobian_inverse * d.tool_velocity;
+            compute_all_terms(m, &mut d, &q, &qd_task);
+            let direct = d.mxi_inv * d.cxi * d.tool_velocity;
+            assert!(
+                rel((direct - d.mxi_inv_cxi_xid).amax(), direct.amax())
+                    < 1e-9 * d.jacobian_condition,
+                "C_ξ of the redundant arm: {direct} vs {}",
+                d.mxi_inv_cxi_xid
+            );
         }
     }
 }

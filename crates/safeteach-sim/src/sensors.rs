@@ -159,7 +159,7 @@ mod tests {
                 1,
             )
         };
-        let each = PerJoint::Each([0.25, -0.5, 0.0, 0.0, 0.0, 0.0]);
+        let each = PerJoint::Each(vec![0.25, -0.5, 0.0, 0.0, 0.0, 0.0]);
         assert_eq!(sensor(each).measure(&x), JointVec::<2>::new(1.25, -2.5));
         let all = PerJoint::All(0.25);
         assert_eq!(sensor(all).measure(&x), JointVec::<2>::new(1.25, -1.75));

@@ -16,7 +16,7 @@ const BIAS: [f64; 6] = [-0.3, 0.3, -0.3, 0.3, -0.3, 0.3];
 /// its ground truth and the number of steps whose rows were tightened.
 fn biased_egg(bound: f64) -> (RunTruth, usize) {
     let mut file = Scenario::egg().expect("egg").file;
-    file.sensors.bias = PerJoint::Each(BIAS);
+    file.sensors.bias = PerJoint::Each(BIAS.to_vec());
     file.controller.external_torque_error = PerJoint::All(bound);
     let sc = Scenario::resolve(file, "egg with a biased estimate", None).expect("scenario");
     let r = run(

@@ -40,7 +40,7 @@ use crate::status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 use crate::step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};
 use crate::tank::{correction_power, dissipated_power, stiffness_power, Tank, TankUpdate};
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
-use crate::ControllerError;
+use crate::{ControllerError, MAX_JOINTS};
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach_dynamics::algorithm::cholesky::{back_substitute, forward_substitute};
 use safeteach_dynamics::algorithm::operational_space::ILL_CONDITIONED;
@@ -57,8 +57,6 @@ pub const MAX_OBSTACLES: usize = 8;
 pub const MAX_JOINT_POSITION: f64 = 100.0;
 /// Beyond this multiple of a joint's velocity limit the joint state is not a physical arm's.
 pub const MAX_SPEED_FACTOR: f64 = 100.0;
-/// Most joints the limit rows are sized for.
-const MAX_JOINTS: usize = 6;
 /// Row capacity of the QP: two torque rows and two joint-limit rows per joint, and the obstacles.
 pub const QP_CAPACITY: usize = 4 * MAX_JOINTS + MAX_OBSTACLES;
 
@@ -142,6 +140,11 @@ struct StepState {
     u_a: Vec6,
     /// The limits' torque correction `Δτ` (stage 5 B) (Nm).
     dtau: [f64; MAX_JOINTS],
+    /// The null-space posture torque `τ_ns` (Nm; 0 for six joints).
+    tau_ns: [f64; MAX_JOINTS],
+    /// What the null-space impedance gives the arm beyond what its spring stores,
+    /// `q̇ᵀτ_ns − q̇ᵀK_ns(q_ns − q)` (W): paid by the tank when positive.
+    p_ns: f64,
 }
 
 impl StepState {
@@ -165,6 +168,8 @@ impl StepState {
             du: z,
             u_a: z,
             dtau: [0.0; MAX_JOINTS],
+            tau_ns: [0.0; MAX_JOINTS],
+            p_ns: 0.0,
         }
     }
 }
@@ -192,9 +197,9 @@ pub struct Controller<const N: usize> {
     limits: Option<JointLimitModel<N>>,
     /// The paper's projection (obstacle rows) and the limits' projection (all rows).
     qp: QpWorkspace<6, QP_CAPACITY>,
-    qp_limits: QpWorkspace<6, QP_CAPACITY>,
+    qp_limits: QpWorkspace<N, QP_CAPACITY>,
     /// The limits' projection's rows in `y = L⁻¹Δτ`.
-    limit_a: [Vec6; QP_CAPACITY],
+    limit_a: [JointVec<N>; QP_CAPACITY],
     limit_b: [f64; QP_CAPACITY],
     /// `Δρ` of each obstacle row (the row's coefficient on `−v̇`).
     obstacle_dr: [Vector3<f64>; MAX_OBSTACLES],
@@ -208,8 +213,12 @@ pub struct Controller<const N: usize> {
     /// Number of hard rows and of all rows of the current step.
     n_hard: usize,
     n_rows: usize,
-    /// `δ_j` of `external_torque_error`, per joint (Nm).
-    torque_error: [f64; 6],
+    /// `δ_j` of `external_torque_error`, per joint (Nm; 0 beyond the arm's joints).
+    torque_error: [f64; MAX_JOINTS],
+    /// The null-space posture `q_ns` (set from the settings, or at the first step) and the
+    /// gains `K_ns`, `D_ns`; used only with more than six joints.
+    nullspace_posture: Option<JointVec<N>>,
+    nullspace_gains: (f64, f64),
     tank: Tank,
     k_prime_prev: Mat6,
     k_c: f64,
@@ -234,10 +243,11 @@ impl<const N: usize> Controller<N> {
         settings: Settings,
         obstacles: &[Obstacle],
     ) -> Result<Self, ControllerError> {
-        if N != 6 {
+        if N != 6 && N != 7 {
             return Err(ControllerError::UnsupportedDof { dof: N });
         }
         settings.validate()?;
+        settings.validate_for_dof(N)?;
         if obstacles.len() > MAX_OBSTACLES {
             return Err(ControllerError::TooManyObstacles {
                 count: obstacles.len(),
@@ -276,7 +286,22 @@ impl<const N: usize> Controller<N> {
             data: Data::new(&model),
             model,
             tank: Tank::new(&settings.tank),
-            torque_error: settings.external_torque_error.values(),
+            torque_error: std::array::from_fn(|j| {
+                if j < N {
+                    settings.external_torque_error.get(j)
+                } else {
+                    0.0
+                }
+            }),
+            nullspace_posture: settings
+                .nullspace
+                .posture
+                .as_ref()
+                .map(|q| JointVec::<N>::from_fn(|j, _| q[j])),
+            nullspace_gains: (
+                settings.nullspace.stiffness,
+                settings.nullspace.damping_value(),
+            ),
             settings,
             k,
             d,
@@ -285,7 +310,7 @@ impl<const N: usize> Controller<N> {
             limits,
             qp: QpWorkspace::new(),
             qp_limits: QpWorkspace::new(),
-            limit_a: [Vec6::zeros(); QP_CAPACITY],
+            limit_a: [JointVec::<N>::zeros(); QP_CAPACITY],
             limit_b: [0.0; QP_CAPACITY],
             obstacle_dr: [Vector3::zeros(); MAX_OBSTACLES],
             rows_a: [Vec6::zeros(); QP_CAPACITY],
@@ -523,7 +548,48 @@ impl<const N: usize> Controller<N> {
             let held = *self.last_reference.get_or_insert(here);
             self.state.reference = held;
         }
+        self.nullspace_torque();
         Ok(())
+    }
+
+    /// The null-space posture impedance of a redundant arm (part of stage 2):
+    /// `τ_ns = (I − Jᵀ J̄ᵀ)(K_ns (q_ns − q) − D_ns q̇)` with the dynamically consistent `J̄`
+    /// (`Data::nullspace`), the posture taken at the first step unless the settings give one,
+    /// and the power it gives the arm beyond what its spring `½ K_ns ‖q_ns − q‖²` stores,
+    /// `q̇ᵀτ_ns − K_ns q̇ᵀ(q_ns − q)`, which the tank books (`docs/math.md`, "Seven joints: the
+    /// null space"). Nothing for six joints.
+    fn nullspace_torque(&mut self) {
+        if N <= 6 {
+            return;
+        }
+        let (q, qd) = (self.data.q, self.data.qd);
+        let q_ns = *self.nullspace_posture.get_or_insert(q);
+        let (k, d) = self.nullspace_gains;
+        let e = q_ns - q;
+        let tau = self.data.nullspace * (e * k - qd * d);
+        let st = &mut self.state;
+        st.tau_ns = std::array::from_fn(|j| if j < N { tau[j] } else { 0.0 });
+        st.p_ns = qd.dot(&tau) - k * qd.dot(&e);
+    }
+
+    /// Sets the null-space posture `q_ns` (rad) of a redundant arm; allocates nothing. Refused
+    /// for a posture that is not finite.
+    pub fn set_nullspace_posture(&mut self, q: &JointVec<N>) -> Result<(), ControllerError> {
+        if !q.iter().all(|x| x.is_finite()) {
+            return Err(ControllerError::InvalidSetting {
+                field: "nullspace.posture".to_string(),
+                value: format!("{:?}", q.as_slice()),
+                reason: "must be finite".to_string(),
+            });
+        }
+        self.nullspace_posture = Some(*q);
+        Ok(())
+    }
+
+    /// The null-space posture `q_ns` in use (`None` before the first step when the settings
+    /// give none).
+    pub fn nullspace_posture(&self) -> Option<JointVec<N>> {
+        self.nullspace_posture
     }
 
     /// Stage 3, the nominal impedance (22): the pose error `Δξ` (20)–(21) and
@@ -564,17 +630,18 @@ impl<const N: usize> Controller<N> {
             &tau_hat,
         );
         let jac = self.data.jacobian;
+        let tau_ns = JointVec::<N>::from_fn(|j, _| st.tau_ns[j]);
         let jt_fext = jac.tr_mul(&st.fext_hat);
         let mut n = 0;
         // 1. Hard rows.
         if self.limits.is_some() {
             let g = self.data.gravity;
             for j in 0..N {
-                // In units of (Jᵀu)_j: τ_j = (Jᵀu)_j + G_j − (JᵀF̂)_j, τ_ng,j = (Jᵀu)_j − (JᵀF̂)_j.
-                let tau0 = g[j] - jt_fext[j];
-                let rate = self
-                    .prev_tau_ng
-                    .map(|p| (p[j] - r + jt_fext[j], p[j] + r + jt_fext[j]));
+                // In units of (Jᵀu)_j: τ_j = (Jᵀu)_j + G_j − (JᵀF̂)_j + τ_ns,j,
+                // τ_ng,j = (Jᵀu)_j − (JᵀF̂)_j + τ_ns,j.
+                let tau0 = g[j] - jt_fext[j] + tau_ns[j];
+                let off = jt_fext[j] - tau_ns[j];
+                let rate = self.prev_tau_ng.map(|p| (p[j] - r + off, p[j] + r + off));
                 let (lo, hi) = command_interval((-eff[j] - tau0, eff[j] - tau0), rate, false);
                 let col = Vec6::from_fn(|i, _| jac[(i, j)]);
                 self.rows_a[n] = col;
@@ -616,7 +683,7 @@ impl<const N: usize> Controller<N> {
                 rec.flags.insert(StepFlag::Unsafe);
             }
         }
-        // 3. Joint-limit rows: q̈ = B u + q̈₀, B = M⁻¹Jᵀ, q̈₀ = M⁻¹(τ̂_ext − JᵀF̂_ext − C q̇).
+        // 3. Joint-limit rows: q̈ = B u + q̈₀, B = M⁻¹Jᵀ, q̈₀ = M⁻¹(τ̂_ext − JᵀF̂_ext − C q̇ + τ_ns).
         // B's linear columns are M⁻¹J_linᵀ = Pᵀ, which the barrier state holds already; only
         // the angular ones are solved for here.
         if let Some(lim) = &self.limits {
@@ -624,7 +691,7 @@ impl<const N: usize> Controller<N> {
             forward_substitute(&self.data.mass_chol, &mut b_ang);
             back_substitute(&self.data.mass_chol, &mut b_ang);
             let p = &bs.lin_per_torque;
-            let mut qdd0 = tau_hat - jt_fext - self.data.coriolis_qd;
+            let mut qdd0 = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
             forward_substitute(&self.data.mass_chol, &mut qdd0);
             back_substitute(&self.data.mass_chol, &mut qdd0);
             // The robust margin: q̈ moves by −M⁻¹e for an estimate error e, |e_i| ≤ δ_i.
@@ -712,7 +779,8 @@ impl<const N: usize> Controller<N> {
         let u_a = sol.u;
         let mut u = u_a;
         let mut dtau = JointVec::<N>::zeros();
-        let mut result = (pa, sol, 0usize);
+        let mut p = pa;
+        let mut sol_b = None;
         // B: the limits, if u_A violates one of their rows.
         let mut limit_rows = (0..nh).chain(nh + n_obst..m);
         if self.limits.is_some()
@@ -752,11 +820,11 @@ impl<const N: usize> Controller<N> {
                     // a Δu with Δu = J⁻ᵀ Δτ = J⁻ᵀ L y: (Lᵀ J⁻¹ aᵀ) · y.
                     l.tr_mul(&(self.data.jacobian_inverse * a))
                 };
-                self.limit_a[i] = Vec6::from_fn(|r, _| if r < N { coef[r] } else { 0.0 });
+                self.limit_a[i] = coef;
                 self.limit_b[i] = rhs;
             }
             let pb = self.qp_limits.solve_prioritized(
-                &Vec6::zeros(),
+                &JointVec::<N>::zeros(),
                 &self.limit_a[..m],
                 &self.limit_b[..m],
                 nh,
@@ -766,11 +834,11 @@ impl<const N: usize> Controller<N> {
                 self.record_qp(&pb, &solb, m);
                 return Err(FaultReason::Qp);
             }
-            let y = JointVec::<N>::from_fn(|r, _| solb.u[r]);
-            dtau = l * y;
+            dtau = l * solb.u;
             let du = self.data.jacobian_inverse.tr_mul(&dtau);
             u = u_a + du;
-            result = (pb, solb, m);
+            p = pb;
+            sol_b = Some(solb);
             let rec = &mut self.state.rec;
             for &i in solb.active.as_slice() {
                 if i < nh {
@@ -794,8 +862,10 @@ impl<const N: usize> Controller<N> {
             }
         }
         self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
-        let (p, sol, rows) = result;
-        self.record_qp(&p, &sol, rows);
+        match &sol_b {
+            Some(solb) => self.record_qp(&p, solb, m),
+            None => self.record_qp(&p, &sol, 0),
+        }
         let rec = &mut self.state.rec;
         rec.hard_relaxation = p.hard_relaxation;
         rec.safety_relaxation = p.safety_relaxation;
@@ -826,7 +896,12 @@ impl<const N: usize> Controller<N> {
 
     /// The QP part of the record: the status, rows, active rows, iterations and KKT residual of
     /// the projection that decided the command.
-    fn record_qp(&mut self, p: &Prioritized, sol: &QpSolution<6, QP_CAPACITY>, rows: usize) {
+    fn record_qp<const NV: usize>(
+        &mut self,
+        p: &Prioritized,
+        sol: &QpSolution<NV, QP_CAPACITY>,
+        rows: usize,
+    ) {
         let kkt = sol
             .residuals
             .stationarity
@@ -855,9 +930,11 @@ impl<const N: usize> Controller<N> {
         // power it delivers to the arm, q̇ᵀΔτ (`docs/math.md`, "Joint limits in the QP").
         let du = st.u_a - st.kd;
         let p_limits: f64 = (0..N).map(|j| self.data.qd[j] * st.dtau[j]).sum();
+        // The null-space impedance's power beyond its spring's storage (0 for six joints).
+        let p_ns = st.p_ns;
         let e = xid - st.xid_ref;
         let mut flags = st.rec.flags;
-        let b = self.book(&du, &dxi, &e, p_limits, &mut flags);
+        let b = self.book(&du, &dxi, &e, p_limits + p_ns, &mut flags);
         self.tank.commit(&b.update);
         self.k_prime_prev = b.k_prime;
         let (dk, dd) = (b.k_prime - self.k, b.d_prime - self.d);
@@ -875,9 +952,10 @@ impl<const N: usize> Controller<N> {
         rec.tank_sigma = b.update.sigma;
         rec.p_d = b.update.p_d;
         rec.p_k = b.update.p_k;
-        // The tank booked P_u + q̇ᵀΔτ together; the record keeps them apart.
-        rec.p_u = b.update.p_u - p_limits;
+        // The tank booked P_u + q̇ᵀΔτ + P_ns together; the record keeps them apart.
+        rec.p_u = b.update.p_u - p_limits - p_ns;
         rec.p_limits = p_limits;
+        rec.p_nullspace = p_ns;
         rec.tank_balance = b.update.energy;
         rec.alpha = b.alpha;
         rec.alpha_bound = b.alpha_bound;
@@ -891,7 +969,8 @@ impl<const N: usize> Controller<N> {
         let st = &mut self.state;
         let g = self.data.gravity;
         let dtau = JointVec::<N>::from_fn(|j, _| st.dtau[j]);
-        let tau_ng = self.data.jacobian.tr_mul(&(st.u_a - st.fext_hat)) + dtau;
+        let tau_ns = JointVec::<N>::from_fn(|j, _| st.tau_ns[j]);
+        let tau_ng = self.data.jacobian.tr_mul(&(st.u_a - st.fext_hat)) + dtau + tau_ns;
         let tau = tau_ng + g;
         let constrained = st.du.iter().any(|x| *x != 0.0);
         let rec = &mut st.rec;
@@ -909,7 +988,8 @@ impl<const N: usize> Controller<N> {
         rec.u = st.u;
         rec.du = st.du;
         rec.u_paper = st.u_a;
-        rec.dtau_limits = Vec6::from(st.dtau);
+        rec.dtau_limits = st.dtau;
+        rec.tau_nullspace = st.tau_ns;
         if !tau.iter().all(|x| x.is_finite()) {
             return Err(FaultReason::NonFiniteTorque);
         }
@@ -1052,14 +1132,14 @@ impl<const N: usize> Controller<N> {
     /// 3. when the tank cannot pay that either: `tank_limit`, the cheaper of the two bookings
     ///    with the tank held at `δ` (passivity not certified for the step).
     ///
-    /// `p_limits` (W), the power of the limits' correction, is added to what every candidate
-    /// pays.
+    /// `p_extra` (W), the power of the limits' correction and the null-space impedance's
+    /// power beyond its spring's storage, is added to what every candidate pays.
     fn book(
         &self,
         du: &Vec6,
         dxi: &Vec6,
         e: &Vec6,
-        p_limits: f64,
+        p_extra: f64,
         flags: &mut StepFlags,
     ) -> Booking {
         let s = &self.settings;
@@ -1077,7 +1157,7 @@ impl<const N: usize> Controller<N> {
                 d_prime,
                 alpha,
                 alpha_bound: alpha / s.alpha_fraction,
-                update: self.tank.predict(p_d, p_k, p_u + p_limits, s.dt),
+                update: self.tank.predict(p_d, p_k, p_u + p_extra, s.dt),
                 share,
             }
         };

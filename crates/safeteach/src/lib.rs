@@ -40,10 +40,15 @@ mod variation;
 pub use controller::{
     Controller, MAX_JOINT_POSITION, MAX_OBSTACLES, MAX_SPEED_FACTOR, QP_CAPACITY,
 };
+
+/// Most joints a controller handles: the Panda and FR3 with all seven joints
+/// ([`Controller`]`<6>` and `<7>` are the supported sizes; per-joint arrays of the records have
+/// this many entries, 0 beyond the arm's joints).
+pub const MAX_JOINTS: usize = 7;
 pub use error::{ControllerError, UnknownName};
 pub use settings::{
-    Capsule, Cuboid, DynamicsForm, LimitSettings, Obstacle, PerJoint, Plane, Settings, Sphere,
-    TankSettings, DEFAULT_ROBUST_GAMMA,
+    Capsule, Cuboid, DynamicsForm, LimitSettings, NullspaceSettings, Obstacle, PerJoint, Plane,
+    Settings, Sphere, TankSettings, DEFAULT_ROBUST_GAMMA,
 };
 pub use status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};

@@ -1,7 +1,7 @@
 //! Controller settings: plain data with the paper's defaults (Sec. IV-B) and a `validate()` that
 //! names the offending field and value.
 
-use crate::ControllerError;
+use crate::{ControllerError, MAX_JOINTS};
 use serde::{Deserialize, Serialize};
 
 /// Which dynamics the safety constraint uses to predict the tool acceleration `v̇`.
@@ -55,14 +55,15 @@ impl DynamicsForm {
 crate::status::named!(DynamicsForm, "dynamics form");
 
 /// One value for every joint, or one value per joint. In a scenario file: a number, or an array of
-/// six numbers.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// one number per joint (6 or 7 for the Panda; [`crate::Controller::new`] checks the count
+/// against the robot's joints).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged, try_from = "PerJointRaw")]
 pub enum PerJoint {
     /// The same value for every joint.
     All(f64),
-    /// One value per joint, base to tool.
-    Each([f64; 6]),
+    /// One value per joint, base to tool (at most [`MAX_JOINTS`]).
+    Each(Vec<f64>),
 }
 
 impl Default for PerJoint {
@@ -73,7 +74,7 @@ impl Default for PerJoint {
 
 impl PerJoint {
     /// The value of joint `j` (0-based); `All` gives the same value for any `j`, `Each` 0 beyond
-    /// the sixth joint.
+    /// its last joint.
     pub fn get(&self, j: usize) -> f64 {
         match self {
             PerJoint::All(x) => *x,
@@ -81,9 +82,25 @@ impl PerJoint {
         }
     }
 
-    /// The six values.
-    pub fn values(&self) -> [f64; 6] {
+    /// The values of joints `0..MAX_JOINTS` (0 beyond an `Each`'s last joint).
+    pub fn values(&self) -> [f64; MAX_JOINTS] {
         std::array::from_fn(|j| self.get(j))
+    }
+
+    /// The values as given: one for `All`, one per joint for `Each`.
+    pub fn given(&self) -> &[f64] {
+        match self {
+            PerJoint::All(x) => std::slice::from_ref(x),
+            PerJoint::Each(v) => v,
+        }
+    }
+
+    /// How many values were given per joint: `None` for `All`.
+    pub fn count(&self) -> Option<usize> {
+        match self {
+            PerJoint::All(_) => None,
+            PerJoint::Each(v) => Some(v.len()),
+        }
     }
 
     /// Whether every value is 0.
@@ -106,14 +123,11 @@ impl TryFrom<PerJointRaw> for PerJoint {
         match raw {
             PerJointRaw::One(x) => Ok(PerJoint::All(x)),
             PerJointRaw::Many(v) if v.len() == 1 => Ok(PerJoint::All(v[0])),
-            PerJointRaw::Many(v) => <[f64; 6]>::try_from(v.as_slice())
-                .map(PerJoint::Each)
-                .map_err(|_| {
-                    format!(
-                        "expected one number or 6 (one per joint), got {} values: {v:?}",
-                        v.len()
-                    )
-                }),
+            PerJointRaw::Many(v) if v.is_empty() || v.len() > MAX_JOINTS => Err(format!(
+                "expected one number or one per joint (at most {MAX_JOINTS}), got {} values: {v:?}",
+                v.len()
+            )),
+            PerJointRaw::Many(v) => Ok(PerJoint::Each(v)),
         }
     }
 }
@@ -192,8 +206,8 @@ impl LimitSettings {
                 "must be in (0, 1]: a share of the effort limit",
             ));
         }
-        if let Some(pj) = self.joint_deceleration {
-            for (j, v) in pj.values().iter().enumerate() {
+        if let Some(pj) = &self.joint_deceleration {
+            for (j, v) in pj.given().iter().enumerate() {
                 positive(&format!("limits.joint_deceleration[{j}]"), *v)?;
             }
         }
@@ -277,6 +291,71 @@ pub struct Settings {
     /// 0 charges the margin everywhere. Not written when it is the default.
     #[serde(skip_serializing_if = "is_default_robust_gamma")]
     pub robust_gamma: f64,
+    /// The null-space posture impedance of a redundant arm (7 joints; unused with 6). Not
+    /// written when it is the default.
+    #[serde(skip_serializing_if = "NullspaceSettings::is_default")]
+    pub nullspace: NullspaceSettings,
+}
+
+/// The dynamically consistent null-space posture impedance of a redundant arm, as in Franka's
+/// Cartesian impedance example controller: `τ_ns = (I − Jᵀ J̄ᵀ)(K_ns (q_ns − q) − D_ns q̇)`
+/// with `J̄ = M⁻¹ Jᵀ Λ` (Khatib's dynamically consistent inverse), so that `τ_ns` causes no
+/// tool acceleration (`J M⁻¹ (I − Jᵀ J̄ᵀ) = 0`) and only moves the elbow (`docs/math.md`,
+/// "Seven joints: the null space").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NullspaceSettings {
+    /// `K_ns` (Nm/rad, ≥ 0, the same for every joint). Franka's example offers 0–100 Nm/rad.
+    pub stiffness: f64,
+    /// `D_ns` (Nm s/rad, ≥ 0); `None`: `2√K_ns`, Franka's choice.
+    pub damping: Option<f64>,
+    /// `q_ns` (rad, one per joint); `None`: the joint position of the first step.
+    pub posture: Option<Vec<f64>>,
+}
+
+impl Default for NullspaceSettings {
+    fn default() -> Self {
+        Self {
+            stiffness: 10.0,
+            damping: None,
+            posture: None,
+        }
+    }
+}
+
+impl NullspaceSettings {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// `D_ns` in use: the setting, or `2√K_ns`.
+    pub fn damping_value(&self) -> f64 {
+        self.damping.unwrap_or(2.0 * self.stiffness.sqrt())
+    }
+
+    fn validate(&self) -> Result<(), ControllerError> {
+        let nonneg = |field: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(field, v, "must be finite and ≥ 0"))
+            }
+        };
+        nonneg("nullspace.stiffness", self.stiffness)?;
+        if let Some(d) = self.damping {
+            nonneg("nullspace.damping", d)?;
+        }
+        if let Some(q) = &self.posture {
+            if q.len() > MAX_JOINTS || q.iter().any(|x| !x.is_finite()) {
+                return Err(invalid(
+                    "nullspace.posture",
+                    q,
+                    "must be one finite joint position (rad) per joint",
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The default `robust_gamma` (1/s): the joint velocity rows' `γ_v`, well inside the 1 ms
@@ -312,6 +391,7 @@ impl Default for Settings {
             max_reference_speed: [3.4, 5.0],
             external_torque_error: PerJoint::All(0.0),
             robust_gamma: DEFAULT_ROBUST_GAMMA,
+            nullspace: NullspaceSettings::default(),
         }
     }
 }
@@ -422,7 +502,7 @@ impl Settings {
         positive("max_reference_distance", self.max_reference_distance)?;
         positive("max_reference_speed[0]", self.max_reference_speed[0])?;
         positive("max_reference_speed[1]", self.max_reference_speed[1])?;
-        for (j, v) in self.external_torque_error.values().iter().enumerate() {
+        for (j, v) in self.external_torque_error.given().iter().enumerate() {
             if !(v.is_finite() && *v >= 0.0) {
                 return Err(invalid(
                     &format!("external_torque_error[{j}]"),
@@ -438,12 +518,40 @@ impl Settings {
                 "must be finite and ≥ 0 (1/s)",
             ));
         }
+        self.nullspace.validate()?;
         if !(self.max_jacobian_condition.is_finite() && self.max_jacobian_condition > 1.0) {
             return Err(invalid(
                 "max_jacobian_condition",
                 self.max_jacobian_condition,
                 "must be finite and > 1",
             ));
+        }
+        Ok(())
+    }
+}
+
+impl Settings {
+    /// The checks that need the robot's number of joints `dof`: every per-joint list has one
+    /// value per joint. ([`Settings::validate`] checks the rest.)
+    pub fn validate_for_dof(&self, dof: usize) -> Result<(), ControllerError> {
+        let count = |field: &str, n: Option<usize>, shown: &dyn std::fmt::Debug| match n {
+            Some(n) if n != dof => Err(invalid(
+                field,
+                shown,
+                &format!("has {n} values; the robot has {dof} joints (give one value or {dof})"),
+            )),
+            _ => Ok(()),
+        };
+        count(
+            "external_torque_error",
+            self.external_torque_error.count(),
+            &self.external_torque_error,
+        )?;
+        if let Some(pj) = &self.limits.joint_deceleration {
+            count("limits.joint_deceleration", pj.count(), pj)?;
+        }
+        if let Some(q) = &self.nullspace.posture {
+            count("nullspace.posture", Some(q.len()), q)?;
         }
         Ok(())
     }
@@ -675,25 +783,48 @@ mod tests {
     /// A number means every joint, an array one value per joint; other lengths are errors that
     /// say what was given.
     #[test]
-    fn per_joint_takes_a_scalar_or_six_values() {
+    fn per_joint_takes_a_scalar_or_one_value_per_joint() {
         assert_eq!(parse("e = 0.5"), Ok(PerJoint::All(0.5)));
         assert_eq!(parse("e = 1"), Ok(PerJoint::All(1.0)));
-        let six = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
+        let six = vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
         assert_eq!(
             parse("e = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]"),
-            Ok(PerJoint::Each(six))
+            Ok(PerJoint::Each(six.clone()))
         );
-        assert_eq!(PerJoint::Each(six).get(2), 0.3);
-        assert_eq!(PerJoint::All(0.7).values(), [0.7; 6]);
-        let e = parse("e = [0.1, 0.2]").unwrap_err();
-        assert!(e.contains("got 2 values"), "{e}");
+        assert_eq!(PerJoint::Each(six.clone()).get(2), 0.3);
+        assert_eq!(PerJoint::Each(six).get(6), 0.0);
+        assert_eq!(PerJoint::All(0.7).values(), [0.7; MAX_JOINTS]);
+        let e = parse("e = [1, 2, 3, 4, 5, 6, 7, 8]").unwrap_err();
+        assert!(e.contains("got 8 values"), "{e}");
+        assert!(parse("e = []").unwrap_err().contains("got 0 values"));
+        // The count is checked against the robot's joints when a controller is built.
+        let mut s = Settings {
+            external_torque_error: parse("e = [0.1, 0.2]").unwrap(),
+            ..Settings::default()
+        };
+        assert!(s.validate().is_ok());
+        let e = s.validate_for_dof(6).unwrap_err().to_string();
+        assert!(
+            e.contains("external_torque_error")
+                && e.contains("has 2 values")
+                && e.contains("6 joints"),
+            "{e}"
+        );
+        s.external_torque_error = PerJoint::All(0.2);
+        s.nullspace.posture = Some(vec![0.0; 6]);
+        let e = s.validate_for_dof(7).unwrap_err().to_string();
+        assert!(
+            e.contains("nullspace.posture") && e.contains("7 joints"),
+            "{e}"
+        );
+        assert!(s.validate_for_dof(6).is_ok());
     }
 
     #[test]
     fn external_torque_error_is_validated_per_joint() {
         let mut s = Settings::default();
         assert!(s.external_torque_error.is_zero());
-        s.external_torque_error = PerJoint::Each([0.5, 0.5, -0.1, 0.5, 0.5, 0.5]);
+        s.external_torque_error = PerJoint::Each(vec![0.5, 0.5, -0.1, 0.5, 0.5, 0.5]);
         let e = s.validate().unwrap_err().to_string();
         assert!(
             e.contains("external_torque_error[2]") && e.contains("-0.1"),

@@ -4,6 +4,7 @@
 use crate::controller::MAX_OBSTACLES;
 use crate::qp::QpStatus;
 use crate::status::{QpRecord, StepFlags, StepStatus};
+use crate::MAX_JOINTS;
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach_dynamics::{JointVec, Mat6, Vec6};
 
@@ -140,7 +141,12 @@ pub struct StepRecord {
     /// from it by `J⁻ᵀΔτ` when the limits corrected it.
     pub u_paper: Vec6,
     /// `Δτ`, the limits' torque correction (stage 5 B) (Nm; entries beyond the arm's joints 0).
-    pub dtau_limits: Vec6,
+    pub dtau_limits: [f64; MAX_JOINTS],
+    /// `τ_ns`, the null-space posture torque of a redundant arm (Nm; 0 for six joints).
+    pub tau_nullspace: [f64; MAX_JOINTS],
+    /// `q̇ᵀτ_ns − K_ns q̇ᵀ(q_ns − q)`, the null-space impedance's power beyond what its spring
+    /// stores (W), booked with the tank (0 for six joints).
+    pub p_nullspace: f64,
 }
 
 impl StepRecord {
@@ -197,7 +203,9 @@ impl StepRecord {
             joint_rows_active: 0,
             torque_rows_active: 0,
             u_paper: z,
-            dtau_limits: z,
+            dtau_limits: [0.0; MAX_JOINTS],
+            tau_nullspace: [0.0; MAX_JOINTS],
+            p_nullspace: 0.0,
         }
     }
 

@@ -920,9 +920,9 @@ fn random_settings(g: &mut Gen, k_c: f64) -> Settings {
     } else if pick < 0.33 {
         Some(PerJoint::All(uniform(g, 2.0, 60.0)))
     } else {
-        Some(PerJoint::Each(std::array::from_fn(|_| {
-            uniform(g, 2.0, 150.0)
-        })))
+        Some(PerJoint::Each(
+            (0..6).map(|_| uniform(g, 2.0, 150.0)).collect(),
+        ))
     };
     let form = DynamicsForm::ALL[((g.next() + 1.0) * 2.0) as usize % 4];
     let position_margin = if g.next() < 0.0 {
@@ -1093,7 +1093,10 @@ fn stacked_limits_case(seed: u64, k_c: f64, seen: &mut Seen) {
             let truth = ArmStep {
                 tau_ext: tau_hat - e,
                 velocity: false,
-                robust: Some((ctrl.settings().robust_gamma, JointVec::<6>::from(delta))),
+                robust: Some((
+                    ctrl.settings().robust_gamma,
+                    JointVec::<6>::from_fn(|j, _| delta[j]),
+                )),
                 ..arm
             };
             assert_joint_barriers(&jb, &m, &mut d, &truth, &format!("{what}, error {e:?}"));

@@ -79,7 +79,11 @@ fn margin_is_the_worst_case_through_the_forward_dynamics() {
             let z = Vec6::zeros();
             let st = BarrierState::new(f, 2.0, &d, g.vec6(10.0), &z, &z);
             let row = sphere_row(&sphere, 10.0, 1.0, 3, f, &st);
-            robust_margin(&row, &st, &delta)
+            robust_margin(
+                &row,
+                &st,
+                &std::array::from_fn(|j| if j < 6 { delta[j] } else { 0.0 }),
+            )
         });
         // Differences of two ABA solutions: each q̈ carries a rounding of about ε cond(M) |q̈|
         // (cond(M) ≲ 1e4 near the start pose), times |Δρ| ≤ 0.3 m and |J| ≲ 1 m.
@@ -112,7 +116,7 @@ fn tightened_by_the_worst_case(lambda: f64) {
     let obstacles = [egg([0.0, 0.12, 0.0]), egg([0.1, 0.0, 0.05])];
     let delta = [0.5, 0.5, 0.4, 0.3, 0.2, 0.2];
     let robust = Settings {
-        external_torque_error: PerJoint::Each(delta),
+        external_torque_error: PerJoint::Each(delta.to_vec()),
         robust_gamma: lambda,
         ..Settings::default()
     };

@@ -71,7 +71,8 @@ fn clear<const N: usize>(
 
 /// Operational-space quantities. Requires `tool_jacobian`, `tool_jacobian_dot_qd` (or
 /// `jacobian_time_variation`), `mass_matrix` + `cholesky_factor`, `coriolis_qd` and `gravity`;
-/// with `full` also `jacobian_time_variation` and `coriolis_matrix`, and then fills `cxi` (N = 6).
+/// with `full` also `jacobian_time_variation` and `coriolis_matrix`, and then fills `cxi`
+/// (for N ≠ 6 Khatib's `Λ (J M⁻¹ C − J̇) J̄`).
 /// Fills `mxi_inv`, `mxi`, `gxi`, `mxi_inv_cxi_xid`, `jacobian_inverse`, `jacobian_condition`,
 /// `nullspace`, `os_status`, and returns the status.
 pub fn operational_space<const N: usize>(
@@ -139,7 +140,16 @@ pub fn operational_space<const N: usize>(
         data.gxi = jbar.tr_mul(&data.gravity);
         data.nullspace = SMatrix::identity() - data.jacobian.tr_mul(&jbar.transpose());
         data.jacobian_inverse = jbar;
-        data.cxi.fill(0.0);
+        if full {
+            // Khatib's μ: C_ξ = Λ (J M⁻¹ C − J̇) J̄, the task-space Coriolis matrix of a
+            // redundant arm for the joint velocity J̄ ξ̇ (no null-space motion).
+            let mut minv_c = data.coriolis;
+            forward_substitute(&l, &mut minv_c);
+            back_substitute(&l, &mut minv_c);
+            data.cxi = data.mxi * (data.jacobian * minv_c - data.jdot) * jbar;
+        } else {
+            data.cxi.fill(0.0);
+        }
     }
     data.jacobian_condition = cond;
     let status = if cond > ILL_CONDITIONED {

@@ -396,7 +396,7 @@ pub(crate) const KEYS: [Key; 17] = [
             for x in &mut b {
                 *x = d.number()?;
             }
-            f.sensors.bias = safeteach::PerJoint::Each(b);
+            f.sensors.bias = safeteach::PerJoint::Each(b.to_vec());
             Ok(())
         }),
     },

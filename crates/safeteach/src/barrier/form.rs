@@ -12,6 +12,7 @@
 //! (from (16) and (17)), which the robust margin of every row is built on (`robust.rs`).
 
 use crate::settings::DynamicsForm;
+use crate::MAX_JOINTS;
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use safeteach_dynamics::algorithm::cholesky::{back_substitute, forward_substitute};
 use safeteach_dynamics::{Data, JointVec, Vec6};
@@ -36,7 +37,7 @@ pub struct BarrierState {
     /// `P = (M_ξ⁻¹ J⁻ᵀ)[0:3, :] = (J M⁻¹)[0:3, :]` (m/s² per Nm), the change of the tool's true
     /// linear acceleration per Nm of joint torque that the arm feels but the command does not
     /// expect, in every form (the true dynamics (11), (17)). Columns beyond the arm's joints are 0.
-    pub lin_per_torque: SMatrix<f64, 3, 6>,
+    pub lin_per_torque: SMatrix<f64, 3, MAX_JOINTS>,
 }
 
 impl BarrierState {
@@ -88,7 +89,7 @@ impl BarrierState {
             (w, c)
         };
         let lin_per_torque =
-            SMatrix::<f64, 3, 6>::from_fn(|i, j| if j < N { pt[(j, i)] } else { 0.0 });
+            SMatrix::<f64, 3, MAX_JOINTS>::from_fn(|i, j| if j < N { pt[(j, i)] } else { 0.0 });
         Self {
             rho: data.o_t_ee.translation.vector,
             v,

@@ -115,7 +115,7 @@ impl<const N: usize> JointLimitModel<N> {
             let derived = (0..N)
                 .map(|i| settings.braking_torque_share * lim.effort[i] / coupling[i][j])
                 .fold(f64::INFINITY, f64::min);
-            let a = match settings.joint_deceleration {
+            let a = match &settings.joint_deceleration {
                 Some(pj) => pj.get(j),
                 // A model without effort limits: a deceleration no arm reaches.
                 None if !derived.is_finite() => UNLIMITED_DECELERATION,

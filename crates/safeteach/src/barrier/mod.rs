@@ -55,7 +55,7 @@ pub(crate) fn test_state(rho: Vector3<f64>, v: Vector3<f64>) -> BarrierState {
         c: Vector3::new(0.01, -0.02, 0.03),
         phi_v: Vector3::new(0.005, 0.0, 0.01),
         kd: Vec6::new(1.0, -2.0, 3.0, 0.3, -0.2, 0.5),
-        lin_per_torque: nalgebra::SMatrix::<f64, 3, 6>::from_fn(|i, j| {
+        lin_per_torque: nalgebra::SMatrix::<f64, 3, { crate::MAX_JOINTS }>::from_fn(|i, j| {
             0.1 * (i as f64 + 1.0) - 0.05 * j as f64
         }),
     }

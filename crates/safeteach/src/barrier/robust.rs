@@ -14,20 +14,21 @@
 //! form's prediction.
 
 use super::{BarrierRow, BarrierState};
+use crate::MAX_JOINTS;
 
 /// `c = Pᵀ c_v̇`, the change of the row's slack `b − a u` per Nm of estimate error on each joint
 /// (sign: `slack_true = slack_pred − cᵀ e`).
-pub fn torque_error_sensitivity(row: &BarrierRow, st: &BarrierState) -> [f64; 6] {
+pub fn torque_error_sensitivity(row: &BarrierRow, st: &BarrierState) -> [f64; MAX_JOINTS] {
     let c = st.lin_per_torque.tr_mul(&row.vdot_coefficient);
     std::array::from_fn(|j| c[j])
 }
 
 /// The worst-case loss of slack over `|e_j| ≤ δ_j`: `Σ_j |c_j| δ_j` (joints with `δ_j = 0` add
 /// nothing, so that a zero bound leaves the row bit for bit).
-pub fn robust_margin(row: &BarrierRow, st: &BarrierState, delta: &[f64; 6]) -> f64 {
+pub fn robust_margin(row: &BarrierRow, st: &BarrierState, delta: &[f64; MAX_JOINTS]) -> f64 {
     let c = torque_error_sensitivity(row, st);
     let mut m = 0.0;
-    for j in 0..6 {
+    for j in 0..MAX_JOINTS {
         if delta[j] > 0.0 {
             m += c[j].abs() * delta[j];
         }
@@ -49,7 +50,7 @@ pub fn charged_margin(m: f64, h: f64, scale: f64, lambda: f64) -> f64 {
 /// Tightens the row by its robust margin, [`charged_margin`] of `m = Σ_j |c_j| δ_j` with the
 /// slope `lambda` (1/s): `b' = b − m + min(m, d λ h)`, the row's slack being `d` times that of
 /// (41) (`d = ‖c_v̇‖`); records the charged margin. With every `δ_j = 0` the row is unchanged.
-pub fn tighten(row: &mut BarrierRow, st: &BarrierState, delta: &[f64; 6], lambda: f64) {
+pub fn tighten(row: &mut BarrierRow, st: &BarrierState, delta: &[f64; MAX_JOINTS], lambda: f64) {
     if delta.iter().all(|d| *d == 0.0) {
         return;
     }
@@ -76,7 +77,7 @@ mod tests {
             c: Vector3::zeros(),
             phi_v: Vector3::zeros(),
             kd: Vec6::zeros(),
-            lin_per_torque: SMatrix::<f64, 3, 6>::from_fn(|i, j| {
+            lin_per_torque: SMatrix::<f64, 3, MAX_JOINTS>::from_fn(|i, j| {
                 ((i * 5 + j * 3) % 7) as f64 * 0.3 - 0.8
             }),
         };
@@ -90,10 +91,10 @@ mod tests {
             vdot_coefficient: Vector3::new(0.1, -0.15, 0.05),
             robust_margin: 0.0,
         };
-        let delta = [0.5, 0.2, 0.0, 1.0, 0.3, 0.7];
+        let delta = [0.5, 0.2, 0.0, 1.0, 0.3, 0.7, 0.4];
         let mut worst = f64::NEG_INFINITY;
-        for corner in 0..64u32 {
-            let e = Vec6::from_fn(|j, _| {
+        for corner in 0..(1u32 << MAX_JOINTS) {
+            let e = nalgebra::SVector::<f64, MAX_JOINTS>::from_fn(|j, _| {
                 if corner & (1 << j) != 0 {
                     delta[j]
                 } else {
@@ -105,14 +106,14 @@ mod tests {
             worst = worst.max(loss);
         }
         let m = robust_margin(&row, &st, &delta);
-        // Both are sums of 6 products of O(1) numbers: agreement to rounding.
+        // Both are sums of 7 products of O(1) numbers: agreement to rounding.
         assert!((m - worst).abs() < 1e-12, "{m} vs {worst}");
         // λ = 0: the margin in full, whatever h.
         let mut tight = row;
         tighten(&mut tight, &st, &delta, 0.0);
         assert_eq!(tight.b, row.b - m);
         let mut same = row;
-        tighten(&mut same, &st, &[0.0; 6], 50.0);
+        tighten(&mut same, &st, &[0.0; MAX_JOINTS], 50.0);
         assert_eq!(same, row);
         // λ > 0 at h = 0.1 m/s, d = ‖c_v̇‖: charged m − d λ h (or 0), never more than m.
         let d = row.vdot_coefficient.norm();
