@@ -71,13 +71,15 @@ pub struct Data<const N: usize> {
     /// For N = 6 the inverse Jacobian `J⁻¹`; otherwise the dynamically consistent generalized
     /// inverse `J̄ = M⁻¹ Jᵀ Λ` (N × 6) — `operational_space`.
     pub jacobian_inverse: SMatrix<f64, N, 6>,
-    /// 1-norm condition number of `J` (N = 6) or of `J M⁻¹ Jᵀ` (otherwise) — `operational_space`.
+    /// 1-norm condition number of `J` (N = 6), or `√κ₁(J Jᵀ)` (otherwise: the rectangular
+    /// Jacobian's, comparable with the square one's) — `operational_space`.
     pub jacobian_condition: f64,
     /// `M_ξ⁻¹ = J M⁻¹ Jᵀ`, eq. (19) — `operational_space`.
     pub mxi_inv: Mat6,
     /// `M_ξ = J⁻ᵀ M J⁻¹`, eq. (13) (the Λ of Khatib for N ≠ 6) — `operational_space`.
     pub mxi: Mat6,
-    /// `C_ξ = J⁻ᵀ (C − M J⁻¹ J̇) J⁻¹`, eq. (14), N = 6 and only with `full` — `operational_space`.
+    /// `C_ξ = J⁻ᵀ (C − M J⁻¹ J̇) J⁻¹`, eq. (14) (Khatib's `Λ (J M⁻¹ C − J̇) J̄` for N ≠ 6), only
+    /// with `full` — `operational_space`.
     pub cxi: Mat6,
     /// `G_ξ = J⁻ᵀ G`, eq. (15) (`J̄ᵀ G` for N ≠ 6) — `operational_space`.
     pub gxi: Vec6,

@@ -4,6 +4,14 @@ use thiserror::Error;
 /// link, joint or field at fault, so that a user can fix the description without a debugger.
 #[derive(Debug, Error)]
 pub enum DynamicsError {
+    /// A joint's armature (reflected rotor inertia) is negative or not finite.
+    #[error("joint `{joint}`: armature {value} kg m² must be finite and ≥ 0")]
+    InvalidArmature {
+        /// Joint name.
+        joint: String,
+        /// The value given (kg m²).
+        value: f64,
+    },
     /// The URDF file could not be read.
     #[error("cannot read URDF file {path}: {reason}")]
     Io {

@@ -105,6 +105,9 @@ pub struct Model<const N: usize> {
     pub(crate) base_link: String,
     pub(crate) tool_frame: String,
     pub(crate) locked: Vec<(String, f64)>,
+    /// Reflected rotor inertia of each joint (kg m²), added to `M`'s diagonal (Pinocchio's
+    /// `armature`, MuJoCo's `dof_armature`); 0 unless set with [`Model::with_armature`].
+    pub(crate) armature: JointVec<N>,
 }
 
 impl<const N: usize> Model<N> {
@@ -165,6 +168,7 @@ impl<const N: usize> Model<N> {
             base_link: chain.base_link.clone(),
             tool_frame: chain.tool_frame.clone(),
             locked: chain.locked.clone(),
+            armature: JointVec::zeros(),
         };
         model.check_mass_matrix()?;
         Ok(model)
@@ -248,6 +252,25 @@ impl<const N: usize> Model<N> {
     /// Tool frame (link) name.
     pub fn tool_frame(&self) -> &str {
         &self.tool_frame
+    }
+    /// Reflected rotor inertia of each joint (kg m²): `M(q) + diag(armature)` is the mass
+    /// matrix of every algorithm.
+    pub fn armature(&self) -> &JointVec<N> {
+        &self.armature
+    }
+    /// The model with the joints' reflected rotor inertias `armature` (kg m², finite, ≥ 0): a
+    /// geared motor adds `k² I_rotor` to its joint's diagonal of `M` (URDF inertias describe the
+    /// links only). Refused, naming the joint, for a negative or non-finite value.
+    pub fn with_armature(&self, armature: JointVec<N>) -> Result<Self, DynamicsError> {
+        if let Some(j) = (0..N).find(|&j| !(armature[j].is_finite() && armature[j] >= 0.0)) {
+            return Err(DynamicsError::InvalidArmature {
+                joint: self.joint_names[j].clone(),
+                value: armature[j],
+            });
+        }
+        let mut m = self.clone();
+        m.armature = armature;
+        Ok(m)
     }
     /// Joints locked when the model was built, with their values (rad).
     pub fn locked(&self) -> &[(String, f64)] {

@@ -182,4 +182,21 @@ proptest! {
     fn identities_hold_on_panda7(u in proptest::collection::vec(0.0..1.0f64, 21)) {
         check_all(&panda::panda7().unwrap(), &u);
     }
+    /// With joint armature every algorithm agrees again (RNEA, CRBA, ABA each add it in their
+    /// own place), and `M` grows by exactly `diag(armature)`.
+    #[test]
+    fn identities_hold_with_armature(u in proptest::collection::vec(0.0..1.0f64, 21)) {
+        let plain = panda::panda7().unwrap();
+        let a = JointVec::<7>::from_fn(|i, _| 0.02 * (i + 1) as f64);
+        let m = plain.with_armature(a).unwrap();
+        check_all(&m, &u);
+        let (q, _, _) = state(&m, &u);
+        let (mut d0, mut d1) = (Data::new(&plain), Data::new(&m));
+        forward_kinematics(&plain, &mut d0, &q);
+        mass_matrix(&plain, &mut d0);
+        forward_kinematics(&m, &mut d1, &q);
+        mass_matrix(&m, &mut d1);
+        // One addition per diagonal entry: exact to one rounding of M's entries (≤ 2 kg m²).
+        prop_assert!((d1.mass - d0.mass - SMatrix::<f64, 7, 7>::from_diagonal(&a)).amax() < 1e-15);
+    }
 }

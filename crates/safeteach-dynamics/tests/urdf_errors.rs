@@ -712,3 +712,15 @@ fn panda_with_joint7_locked_is_the_7dof_panda_at_q7() {
         println!("panda6 vs panda7 at q7 = -pi/2, {n}: max relative error {w:.3e}");
     }
 }
+
+/// A negative or non-finite armature is refused naming the joint and the value.
+#[test]
+fn armature_is_validated() {
+    let m = safeteach_dynamics::panda::panda6().unwrap();
+    let mut a = safeteach_dynamics::JointVec::<6>::repeat(0.1);
+    a[2] = -0.5;
+    let e = m.with_armature(a).unwrap_err().to_string();
+    assert!(e.contains("panda_joint3") && e.contains("-0.5"), "{e}");
+    a[2] = f64::NAN;
+    assert!(m.with_armature(a).is_err());
+}

@@ -142,8 +142,7 @@ struct StepState {
     dtau: [f64; MAX_JOINTS],
     /// The null-space posture torque `τ_ns` (Nm; 0 for six joints).
     tau_ns: [f64; MAX_JOINTS],
-    /// What the null-space impedance gives the arm beyond what its spring stores,
-    /// `q̇ᵀτ_ns − q̇ᵀK_ns(q_ns − q)` (W): paid by the tank when positive.
+    /// The power the null-space torque gives the arm, `q̇ᵀτ_ns` (W), booked with the tank.
     p_ns: f64,
 }
 
@@ -553,11 +552,13 @@ impl<const N: usize> Controller<N> {
     }
 
     /// The null-space posture impedance of a redundant arm (part of stage 2):
-    /// `τ_ns = (I − Jᵀ J̄ᵀ)(K_ns (q_ns − q) − D_ns q̇)` with the dynamically consistent `J̄`
-    /// (`Data::nullspace`), the posture taken at the first step unless the settings give one,
-    /// and the power it gives the arm beyond what its spring `½ K_ns ‖q_ns − q‖²` stores,
-    /// `q̇ᵀτ_ns − K_ns q̇ᵀ(q_ns − q)`, which the tank books (`docs/math.md`, "Seven joints: the
-    /// null space"). Nothing for six joints.
+    /// `τ_ns = β (I − Jᵀ J̄ᵀ)(K_ns (q_ns − q) − D_ns q̇)` with the dynamically consistent `J̄`
+    /// (`Data::nullspace`), the posture taken at the first step unless the settings give one.
+    /// The projection makes the posture spring non-conservative (the torque it removes does
+    /// work), so the tank holds the spring's energy: it books the power `P_ns = q̇ᵀτ_ns` (paid
+    /// when positive, credited when negative), and `β ∈ [0, 1]` scales the torque down, before
+    /// any row is built, so that it never draws the tank below `δ + nullspace.tank_reserve`
+    /// (`docs/math.md`, "Seven joints: the null space"). Nothing for six joints.
     fn nullspace_torque(&mut self) {
         if N <= 6 {
             return;
@@ -565,11 +566,23 @@ impl<const N: usize> Controller<N> {
         let (q, qd) = (self.data.q, self.data.qd);
         let q_ns = *self.nullspace_posture.get_or_insert(q);
         let (k, d) = self.nullspace_gains;
-        let e = q_ns - q;
-        let tau = self.data.nullspace * (e * k - qd * d);
+        let mut tau = self.data.nullspace * ((q_ns - q) * k - qd * d);
+        let mut p = qd.dot(&tau);
+        let mut beta = 1.0;
+        if p > 0.0 {
+            let s = &self.settings;
+            let floor = s.tank.lower_bound + s.nullspace.tank_reserve;
+            let affordable = ((self.tank.energy() - floor) / s.dt).max(0.0);
+            if p > affordable {
+                beta = affordable / p;
+                tau *= beta;
+                p = qd.dot(&tau);
+            }
+        }
         let st = &mut self.state;
         st.tau_ns = std::array::from_fn(|j| if j < N { tau[j] } else { 0.0 });
-        st.p_ns = qd.dot(&tau) - k * qd.dot(&e);
+        st.p_ns = p;
+        st.rec.nullspace_scale = beta;
     }
 
     /// Sets the null-space posture `q_ns` (rad) of a redundant arm; allocates nothing. Refused
@@ -930,7 +943,7 @@ impl<const N: usize> Controller<N> {
         // power it delivers to the arm, q̇ᵀΔτ (`docs/math.md`, "Joint limits in the QP").
         let du = st.u_a - st.kd;
         let p_limits: f64 = (0..N).map(|j| self.data.qd[j] * st.dtau[j]).sum();
-        // The null-space impedance's power beyond its spring's storage (0 for six joints).
+        // The null-space torque's power (0 for six joints).
         let p_ns = st.p_ns;
         let e = xid - st.xid_ref;
         let mut flags = st.rec.flags;
@@ -1132,8 +1145,8 @@ impl<const N: usize> Controller<N> {
     /// 3. when the tank cannot pay that either: `tank_limit`, the cheaper of the two bookings
     ///    with the tank held at `δ` (passivity not certified for the step).
     ///
-    /// `p_extra` (W), the power of the limits' correction and the null-space impedance's
-    /// power beyond its spring's storage, is added to what every candidate pays.
+    /// `p_extra` (W), the power of the limits' correction and of the null-space torque, is
+    /// added to what every candidate pays.
     fn book(
         &self,
         du: &Vec6,

@@ -311,6 +311,10 @@ pub struct NullspaceSettings {
     pub damping: Option<f64>,
     /// `q_ns` (rad, one per joint); `None`: the joint position of the first step.
     pub posture: Option<Vec<f64>>,
+    /// Energy (J) above the tank's lower bound `δ` that the null-space torque leaves to the
+    /// Cartesian impedance and its variation: below `δ + tank_reserve` the torque is scaled
+    /// down so that it draws nothing more (the posture is the lowest priority).
+    pub tank_reserve: f64,
 }
 
 impl Default for NullspaceSettings {
@@ -319,6 +323,7 @@ impl Default for NullspaceSettings {
             stiffness: 10.0,
             damping: None,
             posture: None,
+            tank_reserve: 1.0,
         }
     }
 }
@@ -342,6 +347,7 @@ impl NullspaceSettings {
             }
         };
         nonneg("nullspace.stiffness", self.stiffness)?;
+        nonneg("nullspace.tank_reserve", self.tank_reserve)?;
         if let Some(d) = self.damping {
             nonneg("nullspace.damping", d)?;
         }

@@ -144,9 +144,11 @@ pub struct StepRecord {
     pub dtau_limits: [f64; MAX_JOINTS],
     /// `τ_ns`, the null-space posture torque of a redundant arm (Nm; 0 for six joints).
     pub tau_nullspace: [f64; MAX_JOINTS],
-    /// `q̇ᵀτ_ns − K_ns q̇ᵀ(q_ns − q)`, the null-space impedance's power beyond what its spring
-    /// stores (W), booked with the tank (0 for six joints).
+    /// `q̇ᵀτ_ns`, the null-space torque's power (W), booked with the tank (0 for six joints).
     pub p_nullspace: f64,
+    /// `β`, the share of the null-space torque that the tank could pay (1 unless its energy
+    /// is near `δ + nullspace.tank_reserve`).
+    pub nullspace_scale: f64,
 }
 
 impl StepRecord {
@@ -206,6 +208,7 @@ impl StepRecord {
             dtau_limits: [0.0; MAX_JOINTS],
             tau_nullspace: [0.0; MAX_JOINTS],
             p_nullspace: 0.0,
+            nullspace_scale: 1.0,
         }
     }
 

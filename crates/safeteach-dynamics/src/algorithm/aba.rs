@@ -36,7 +36,7 @@ pub fn forward_dynamics<const N: usize>(
         let s = data.motion_subspace[i];
         let ia = data.art_inertia[i];
         let u_vec = ia * s;
-        let d = s.dot(&u_vec);
+        let d = s.dot(&u_vec) + model.armature[i];
         if d.is_nan() || d <= 0.0 {
             data.qdd = JointVec::zeros();
             return None;

@@ -128,7 +128,23 @@ pub fn operational_space<const N: usize>(
         let mut lam = Mat6::identity();
         forward_substitute(&lc, &mut lam);
         back_substitute(&lc, &mut lam);
-        cond = norm1(&data.mxi_inv) * norm1(&lam);
+        let cond_lambda = norm1(&data.mxi_inv) * norm1(&lam);
+        if cond_lambda.is_nan() || cond_lambda > SINGULAR {
+            return clear(data, OperationalSpaceStatus::Singular);
+        }
+        // The Jacobian's own condition, comparable with the square case's: √κ₁(J Jᵀ) (κ₂(J)
+        // = √κ₂(J Jᵀ), and the 1-norm estimate is within a factor 6 of the 2-norm one).
+        // κ(M_ξ⁻¹) above carries the mass matrix's spread too (~10³ more on a Panda).
+        let jjt = data.jacobian * data.jacobian.transpose();
+        let mut ljj = Mat6::zeros();
+        cond = if cholesky_in_place(&jjt, &mut ljj) {
+            let mut inv = Mat6::identity();
+            forward_substitute(&ljj, &mut inv);
+            back_substitute(&ljj, &mut inv);
+            (norm1(&jjt) * norm1(&inv)).sqrt()
+        } else {
+            f64::INFINITY
+        };
         if cond.is_nan() || cond > SINGULAR {
             return clear(data, OperationalSpaceStatus::Singular);
         }

@@ -45,6 +45,7 @@ pub fn inverse_dynamics<const N: usize>(
     }
     let mut tau = JointVec::zeros();
     backward(data, true, &mut tau);
+    tau += model.armature.component_mul(qdd);
     data.tau = tau;
     tau
 }

@@ -50,12 +50,12 @@ pub fn hold_start() -> Reference {
 
 /// Advances `(q, q̇)` by `dt` under constant `tau` with RK4 on the model's forward dynamics
 /// (`substeps` sub-steps).
-pub fn rk4(
-    m: &Model<6>,
-    d: &mut Data<6>,
-    q: &mut JointVec<6>,
-    qd: &mut JointVec<6>,
-    tau: &JointVec<6>,
+pub fn rk4<const N: usize>(
+    m: &Model<N>,
+    d: &mut Data<N>,
+    q: &mut JointVec<N>,
+    qd: &mut JointVec<N>,
+    tau: &JointVec<N>,
     dt: f64,
     substeps: usize,
 ) {
@@ -63,7 +63,7 @@ pub fn rk4(
     for _ in 0..substeps {
         let (q0, v0) = (*q, *qd);
         let mut f =
-            |q: &JointVec<6>, v: &JointVec<6>| forward_dynamics(m, d, q, v, tau).expect("ABA");
+            |q: &JointVec<N>, v: &JointVec<N>| forward_dynamics(m, d, q, v, tau).expect("ABA");
         let a1 = f(&q0, &v0);
         let a2 = f(&(q0 + v0 * (h / 2.0)), &(v0 + a1 * (h / 2.0)));
         let v2 = v0 + a1 * (h / 2.0);
@@ -87,18 +87,18 @@ pub fn positive_definite(m: &Mat6) -> bool {
 /// command, and the plant state it was computed from; `glitch` may alter step `k`'s input.
 /// Returns the final plant state.
 #[allow(clippy::too_many_arguments)]
-pub fn closed_loop(
-    ctrl: &mut Controller<6>,
-    q_start: JointVec<6>,
+pub fn closed_loop<const N: usize>(
+    ctrl: &mut Controller<N>,
+    q_start: JointVec<N>,
     steps: usize,
     mut reference: impl FnMut(f64) -> Reference,
     mut push: impl FnMut(f64, &Vector3<f64>, &Vector3<f64>) -> Vector3<f64>,
-    mut glitch: impl FnMut(usize, &mut StepInput<6>),
-    mut check: impl FnMut(usize, &Command<6>, &Controller<6>),
-) -> (JointVec<6>, JointVec<6>) {
+    mut glitch: impl FnMut(usize, &mut StepInput<N>),
+    mut check: impl FnMut(usize, &Command<N>, &Controller<N>),
+) -> (JointVec<N>, JointVec<N>) {
     let m = ctrl.model().clone();
     let mut d = Data::new(&m);
-    let (mut q, mut qd) = (q_start, JointVec::<6>::zeros());
+    let (mut q, mut qd) = (q_start, JointVec::<N>::zeros());
     let dt = ctrl.settings().dt;
     for k in 0..steps {
         let t = k as f64 * dt;
@@ -123,11 +123,11 @@ pub fn closed_loop(
 }
 
 /// Tool position and linear velocity at `(q, q̇)` (m, m/s).
-pub fn tool_state(
-    m: &Model<6>,
-    d: &mut Data<6>,
-    q: &JointVec<6>,
-    qd: &JointVec<6>,
+pub fn tool_state<const N: usize>(
+    m: &Model<N>,
+    d: &mut Data<N>,
+    q: &JointVec<N>,
+    qd: &JointVec<N>,
 ) -> (Vector3<f64>, Vector3<f64>) {
     forward_kinematics_velocity(m, d, q, qd);
     (
@@ -138,13 +138,13 @@ pub fn tool_state(
 
 /// The joint torque `Jᵀ [f; 0]` of an operator's force `f = push(ρ, v)` (N) on the tool of the
 /// arm at `(q, q̇)`, `ρ` and `v` the tool's position and linear velocity.
-pub fn operator_torque(
-    m: &Model<6>,
-    d: &mut Data<6>,
-    q: &JointVec<6>,
-    qd: &JointVec<6>,
+pub fn operator_torque<const N: usize>(
+    m: &Model<N>,
+    d: &mut Data<N>,
+    q: &JointVec<N>,
+    qd: &JointVec<N>,
     push: impl FnOnce(&Vector3<f64>, &Vector3<f64>) -> Vector3<f64>,
-) -> JointVec<6> {
+) -> JointVec<N> {
     let (rho, v) = tool_state(m, d, q, qd);
     tool_jacobian(m, d);
     let f = push(&rho, &v);
