@@ -36,17 +36,18 @@ fn egg_run(c: &mut Criterion) {
 
 fn plant_step(c: &mut Criterion) {
     let sc = Scenario::egg().expect("egg scenario");
-    let model = sc.plant_model.clone();
+    let arm = sc.arm.six().expect("the egg has six joints");
+    let model = arm.plant_model.clone();
     let mut data = Data::new(&model);
-    forward_kinematics(&model, &mut data, &sc.q0);
+    forward_kinematics(&model, &mut data, &arm.q0);
     gravity(&model, &mut data);
     let tau = data.gravity;
     let qd0 = JointVec::<6>::from_fn(|i, _| 0.3 - 0.1 * i as f64);
     let substeps = sc.file.plant.substeps;
-    let mut plant = Plant::new(model, sc.q0, substeps);
+    let mut plant = Plant::new(model, arm.q0, substeps);
     c.bench_function("plant_step_1ms", |b| {
         b.iter(|| {
-            plant.q = sc.q0;
+            plant.q = arm.q0;
             plant.qd = qd0;
             plant.step(black_box(&tau), 1e-3).expect("plant step");
             black_box(plant.qd)

@@ -71,11 +71,20 @@ fn main() {
             .filter(|s| s.record.active())
             .map(|s| s.record.time)
             .collect();
-        let tau_max = r.samples.iter().map(|s| s.tau.amax()).fold(0.0, f64::max);
+        let tau_max = r
+            .samples
+            .iter()
+            .flat_map(|s| s.tau.iter())
+            .fold(0.0, |m: f64, x| m.max(x.abs()));
         let tng = r
             .samples
             .iter()
-            .map(|s| (s.tau - s.tau_nominal).amax())
+            .map(|s| {
+                s.tau
+                    .iter()
+                    .zip(&s.tau_nominal)
+                    .fold(0.0, |m: f64, (a, b)| m.max((a - b).abs()))
+            })
             .fold(0.0, f64::max);
         let kmax = r
             .samples

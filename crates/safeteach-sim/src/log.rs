@@ -6,15 +6,17 @@ use safeteach::MAX_OBSTACLES;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-/// The columns of `log.csv` for `obstacles` obstacles, in order (see `docs/log-columns.md`).
+/// The columns of `log.csv` for an arm of `dof` joints and `obstacles` obstacles, in order
+/// (see `docs/log-columns.md`).
 ///
 /// The per-obstacle columns carry the suffix `_i` (0-based, as `obstacles[i]` in the scenario)
-/// only when there are several obstacles.
-pub fn log_columns(obstacles: usize) -> Vec<String> {
+/// only when there are several obstacles. An arm with more than six joints adds `p_ns`, the
+/// null-space torque's power, after `p_limits`.
+pub fn log_columns(dof: usize, obstacles: usize) -> Vec<String> {
     let mut c: Vec<String> = vec!["t".into()];
     let six = |c: &mut Vec<String>, p: &str| c.extend((1..=6).map(|j| format!("{p}{j}")));
     for p in ["q", "qd", "tau", "tau_un", "tau_nom"] {
-        six(&mut c, p);
+        c.extend((1..=dof).map(|j| format!("{p}{j}")));
     }
     for p in ["rho", "rho_un", "v"] {
         c.extend(["x", "y", "z"].iter().map(|a| format!("{p}_{a}")));
@@ -40,11 +42,14 @@ pub fn log_columns(obstacles: usize) -> Vec<String> {
         "p_k",
         "p_u",
         "p_limits",
+        "p_ns",
         "alpha",
         "lyapunov_v",
         "lyapunov_h",
     ] {
-        c.push(n.into());
+        if n != "p_ns" || dof > 6 {
+            c.push(n.into());
+        }
     }
     six(&mut c, "fext");
     six(&mut c, "fext_hat");
@@ -89,19 +94,21 @@ fn f<W: Write>(w: &mut W, xs: &[f64]) -> std::io::Result<()> {
 
 fn write_log<W: Write>(w: &mut W, sim: &Simulation) -> std::io::Result<()> {
     let m = sim.obstacles.len().min(MAX_OBSTACLES);
-    writeln!(w, "{}", log_columns(m).join(","))?;
+    let dof = sim.guided.dof;
+    writeln!(w, "{}", log_columns(dof, m).join(","))?;
     let nan3 = [f64::NAN; 3];
     let nan6 = [f64::NAN; 6];
+    let nan_joints = [f64::NAN; safeteach::MAX_JOINTS];
     for (k, (s, tool)) in sim.guided.samples.iter().zip(&sim.guided_tool).enumerate() {
         let r = &s.record;
         let twin = sim.unguided.samples.get(k);
         let twin_tool = sim.unguided_tool.get(k);
         number(w, r.time)?;
-        f(w, s.q.as_slice())?;
-        f(w, s.qd.as_slice())?;
-        f(w, s.tau.as_slice())?;
-        f(w, twin.map_or(&nan6[..], |t| t.tau.as_slice()))?;
-        f(w, s.tau_nominal.as_slice())?;
+        f(w, &s.q[..dof])?;
+        f(w, &s.qd[..dof])?;
+        f(w, &s.tau[..dof])?;
+        f(w, twin.map_or(&nan_joints[..dof], |t| &t.tau[..dof]))?;
+        f(w, &s.tau_nominal[..dof])?;
         f(w, tool.rho.as_slice())?;
         f(w, twin_tool.map_or(&nan3[..], |t| t.rho.as_slice()))?;
         f(w, tool.v.as_slice())?;
@@ -129,11 +136,12 @@ fn write_log<W: Write>(w: &mut W, sim: &Simulation) -> std::io::Result<()> {
                 r.p_k,
                 r.p_u,
                 r.p_limits,
-                r.alpha,
-                r.lyapunov_v,
-                r.lyapunov_h,
             ],
         )?;
+        if dof > 6 {
+            f(w, &[r.p_nullspace])?;
+        }
+        f(w, &[r.alpha, r.lyapunov_v, r.lyapunov_h])?;
         f(w, s.fext.as_slice())?;
         f(w, r.fext_hat.as_slice())?;
         writeln!(
@@ -158,7 +166,7 @@ mod tests {
 
     #[test]
     fn header_has_the_documented_columns() {
-        let c = log_columns(1);
+        let c = log_columns(6, 1);
         assert_eq!(c.len(), 105);
         let expected = "t,q1,q2,q3,q4,q5,q6,qd1,qd2,qd3,qd4,qd5,qd6,tau1,tau2,tau3,tau4,tau5,tau6,\
             tau_un1,tau_un2,tau_un3,tau_un4,tau_un5,tau_un6,tau_nom1,tau_nom2,tau_nom3,tau_nom4,\
@@ -169,12 +177,12 @@ mod tests {
             fext_hat1,fext_hat2,fext_hat3,fext_hat4,fext_hat5,fext_hat6,active,status,flags,\
             qp_time_ns,step_time_ns";
         assert_eq!(c.join(","), expected);
-        let c2 = log_columns(2);
+        let c2 = log_columns(6, 2);
         assert_eq!(c2.len(), 105 + 9);
         assert_eq!(&c2[40..43], ["dist_0", "h_0", "b_cbf_0"]);
         assert_eq!(c2[48], "a_cbf6_0");
         assert_eq!(&c2[49..52], ["dist_1", "h_1", "b_cbf_1"]);
-        assert_eq!(log_columns(0).len(), 105 - 9);
+        assert_eq!(log_columns(6, 0).len(), 105 - 9);
     }
 
     #[test]
@@ -188,7 +196,7 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 501);
-        assert_eq!(lines[0], log_columns(1).join(","));
+        assert_eq!(lines[0], log_columns(6, 1).join(","));
         for l in &lines[1..] {
             assert_eq!(l.split(',').count(), 105, "{l}");
         }

@@ -88,10 +88,10 @@ pub fn figure_data(sim: &Simulation) -> FigureData {
             .iter()
             .map(|x| std::array::from_fn(|i| x.record.k_prime[(i, i)]))
             .collect(),
-        tau: (0..6)
+        tau: (0..sim.guided.dof)
             .map(|j| s.iter().map(|x| x.tau[j]).collect())
             .collect(),
-        tau_un: (0..6)
+        tau_un: (0..sim.guided.dof)
             .map(|j| s.iter().map(|x| x.tau_nominal[j]).collect())
             .collect(),
         active_intervals: active_intervals(s, sim.settings.dt),

@@ -2,11 +2,12 @@
 //! unperturbed twin run.
 
 use crate::plant::Plant;
-use crate::scenario::Scenario;
+use crate::scenario::{ArmParts, Scenario};
 use crate::sensors::TorqueSensor;
 use nalgebra::Vector3;
 use safeteach::{
     Controller, ControllerError, DynamicsForm, ExternalEstimate, StepInput, StepRecord, StepTiming,
+    MAX_JOINTS,
 };
 use safeteach_dynamics::{JointVec, Vec6};
 use std::time::Instant;
@@ -43,23 +44,38 @@ pub struct Sample {
     pub record: StepRecord,
     /// The controller's wall-clock measurements of the step.
     pub timing: StepTiming,
-    /// Joint positions (rad).
-    pub q: JointVec<6>,
+    /// Joint positions (rad; entries beyond the arm's joints 0, as in every joint array here).
+    pub q: Joints,
     /// Joint velocities (rad/s).
-    pub qd: JointVec<6>,
+    pub qd: Joints,
     /// Commanded torque (Nm).
-    pub tau: JointVec<6>,
+    pub tau: Joints,
     /// Torque of the nominal impedance at this state, `Jᵀ(k^d − F̂_ext + G_ξ)` (Nm).
-    pub tau_nominal: JointVec<6>,
+    pub tau_nominal: Joints,
     /// True external wrench at the tool `[N; Nm]`.
     pub fext: Vec6,
     /// Wall time of the controller step (ns), 0 if not measured.
     pub step_ns: u32,
 }
 
+/// Joint values of any supported arm: the first `dof` entries are the arm's, the rest 0.
+pub type Joints = [f64; MAX_JOINTS];
+
+/// `v` padded with zeros to [`Joints`].
+pub fn joints<const N: usize>(v: &JointVec<N>) -> Joints {
+    std::array::from_fn(|j| if j < N { v[j] } else { 0.0 })
+}
+
+/// The first `N` entries of `v` as a joint vector.
+pub fn joint_vec<const N: usize>(v: &Joints) -> JointVec<N> {
+    JointVec::<N>::from_fn(|j, _| v[j])
+}
+
 /// A whole run.
 #[derive(Clone, Debug)]
 pub struct RunResult {
+    /// Number of joints of the arm.
+    pub dof: usize,
     /// One sample per control period.
     pub samples: Vec<Sample>,
     /// The `k_C` the controller used.
@@ -72,6 +88,15 @@ pub struct RunResult {
 
 /// Runs a scenario.
 pub fn run(sc: &Scenario, opt: &RunOptions) -> Result<RunResult, ControllerError> {
+    crate::with_arm!(&sc.arm, a => run_arm(sc, a, opt))
+}
+
+/// Runs a scenario on its arm of `N` joints.
+fn run_arm<const N: usize>(
+    sc: &Scenario,
+    arm: &ArmParts<N>,
+    opt: &RunOptions,
+) -> Result<RunResult, ControllerError> {
     let mut settings = sc.file.controller.clone();
     if let Some(f) = opt.form {
         settings.form = f;
@@ -82,11 +107,11 @@ pub fn run(sc: &Scenario, opt: &RunOptions) -> Result<RunResult, ControllerError
     } else {
         Vec::new()
     };
-    let mut ctrl = Controller::new(sc.model.clone(), settings, &obstacles)?;
-    let mut plant = Plant::new(sc.plant_model.clone(), sc.q0, sc.file.plant.substeps);
-    plant.friction = sc.friction;
+    let mut ctrl = Controller::new(arm.model.clone(), settings, &obstacles)?;
+    let mut plant = Plant::new(arm.plant_model.clone(), arm.q0, sc.file.plant.substeps);
+    plant.friction = arm.friction;
     let mut sensor =
-        TorqueSensor::<6>::new(sc.file.sensors.clone(), dt, sc.file.seed ^ 0x5e45_0a11);
+        TorqueSensor::<N>::new(sc.file.sensors.clone(), dt, sc.file.seed ^ 0x5e45_0a11);
     let steps = (sc.file.duration / dt).round() as usize;
     let mut samples = Vec::with_capacity(steps);
     let start = Instant::now();
@@ -129,10 +154,10 @@ pub fn run(sc: &Scenario, opt: &RunOptions) -> Result<RunResult, ControllerError
         samples.push(Sample {
             record: rec,
             timing: cmd.timing,
-            q,
-            qd,
-            tau: cmd.tau,
-            tau_nominal,
+            q: joints(&q),
+            qd: joints(&qd),
+            tau: joints(&cmd.tau),
+            tau_nominal: joints(&tau_nominal),
             fext,
             step_ns,
         });
@@ -142,6 +167,7 @@ pub fn run(sc: &Scenario, opt: &RunOptions) -> Result<RunResult, ControllerError
         }
     }
     Ok(RunResult {
+        dof: N,
         samples,
         k_c: ctrl.k_c(),
         wall_s: start.elapsed().as_secs_f64(),

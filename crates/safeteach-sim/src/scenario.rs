@@ -64,8 +64,17 @@ pub struct RobotSpec {
     pub lock: BTreeMap<String, f64>,
     /// `physical` or `base-parameters` (for a URDF path).
     pub inertia: String,
-    /// Start configuration (rad).
+    /// Start configuration (rad), one per joint of the arm (6 or 7).
     pub q0: Vec<f64>,
+    /// Reflected rotor inertia of each joint (kg m², one value or one per joint), added to the
+    /// mass matrix of the controller's model and of the plant (`Model::with_armature`).
+    /// Default 0 (the URDF's links only).
+    #[serde(skip_serializing_if = "is_zero_list")]
+    pub armature: Vec<f64>,
+}
+
+fn is_zero_list(v: &[f64]) -> bool {
+    v.iter().all(|x| *x == 0.0)
 }
 
 impl Default for RobotSpec {
@@ -77,6 +86,7 @@ impl Default for RobotSpec {
             lock: BTreeMap::new(),
             inertia: "physical".into(),
             q0: vec![0.0, -PI / 4.0, 0.0, -3.0 * PI / 4.0, 0.0, PI / 2.0],
+            armature: vec![0.0],
         }
     }
 }
@@ -339,19 +349,87 @@ impl Default for ScenarioFile {
     }
 }
 
-/// A scenario resolved into runnable parts (6-DoF arm).
+/// The arm of a scenario with its number of joints: the controller's model, the plant's model
+/// (with the file's perturbations), the start configuration and the plant's joint friction.
+#[derive(Clone, Debug)]
+pub struct ArmParts<const N: usize> {
+    /// The controller's model.
+    pub model: Model<N>,
+    /// The plant's model.
+    pub plant_model: Model<N>,
+    /// Start configuration (rad).
+    pub q0: JointVec<N>,
+    /// Plant joint friction (Nm s/rad).
+    pub friction: JointVec<N>,
+}
+
+/// The arms the controller supports: six joints (the paper's, joint 7 locked) or seven. (One
+/// scenario holds one arm: the variants' sizes differ by a joint's worth, not worth a box.)
+#[derive(Clone, Debug)]
+#[allow(clippy::large_enum_variant)]
+pub enum Arm {
+    /// Six joints.
+    Six(ArmParts<6>),
+    /// Seven joints.
+    Seven(ArmParts<7>),
+}
+
+/// Calls a generic expression on the [`ArmParts`] of an [`Arm`], whatever its size:
+/// `with_arm!(&sc.arm, a => f(a))`.
+#[macro_export]
+macro_rules! with_arm {
+    ($arm:expr, $a:ident => $body:expr) => {
+        match $arm {
+            $crate::scenario::Arm::Six($a) => $body,
+            $crate::scenario::Arm::Seven($a) => $body,
+        }
+    };
+}
+
+impl Arm {
+    /// Number of joints.
+    pub fn dof(&self) -> usize {
+        match self {
+            Arm::Six(_) => 6,
+            Arm::Seven(_) => 7,
+        }
+    }
+    /// The six-joint parts, if the arm has six joints.
+    pub fn six(&self) -> Option<&ArmParts<6>> {
+        match self {
+            Arm::Six(a) => Some(a),
+            Arm::Seven(_) => None,
+        }
+    }
+    /// The seven-joint parts, if the arm has seven joints.
+    pub fn seven(&self) -> Option<&ArmParts<7>> {
+        match self {
+            Arm::Seven(a) => Some(a),
+            Arm::Six(_) => None,
+        }
+    }
+    /// The joint names, base to tool.
+    pub fn joint_names(&self) -> &[String] {
+        with_arm!(self, a => a.model.joint_names())
+    }
+    /// The effort limits of the controller's model (Nm; `+∞` beyond the arm's joints).
+    pub fn effort(&self) -> [f64; safeteach::MAX_JOINTS] {
+        with_arm!(self, a => {
+            let e = a.model.limits().effort;
+            std::array::from_fn(|j| if j < e.len() { e[j] } else { f64::INFINITY })
+        })
+    }
+}
+
+/// A scenario resolved into runnable parts.
 #[derive(Clone, Debug)]
 pub struct Scenario {
     /// The file as parsed.
     pub file: ScenarioFile,
     /// Where it came from.
     pub source: String,
-    /// The controller's model.
-    pub model: Model<6>,
-    /// The plant's model.
-    pub plant_model: Model<6>,
-    /// Start configuration.
-    pub q0: JointVec<6>,
+    /// The arm (six or seven joints).
+    pub arm: Arm,
     /// Tool start position (m).
     pub start_position: Vector3<f64>,
     /// Tool start orientation.
@@ -365,8 +443,6 @@ pub struct Scenario {
     pub trajectory: Trajectory,
     /// Operator.
     pub operator: Operator,
-    /// Plant joint friction.
-    pub friction: JointVec<6>,
 }
 
 fn finite(file: &str, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
@@ -524,15 +600,19 @@ pub fn target_point(o: &Obstacle, from: &Vector3<f64>) -> Vector3<f64> {
     }
 }
 
-fn per_joint(file: &str, field: &str, v: &[f64]) -> Result<JointVec<6>, ScenarioError> {
+fn per_joint<const N: usize>(
+    file: &str,
+    field: &str,
+    v: &[f64],
+) -> Result<JointVec<N>, ScenarioError> {
     finite(file, field, v)?;
     match v.len() {
-        1 => Ok(JointVec::<6>::repeat(v[0])),
-        6 => Ok(JointVec::<6>::from_column_slice(v)),
+        1 => Ok(JointVec::<N>::repeat(v[0])),
+        n if n == N => Ok(JointVec::<N>::from_column_slice(v)),
         n => Err(ScenarioError::Invalid {
             file: file.into(),
             field: field.into(),
-            reason: format!("needs 1 or 6 values, got {n}"),
+            reason: format!("needs 1 or {N} values (one per joint), got {n}"),
         }),
     }
 }
@@ -680,98 +760,26 @@ impl Scenario {
             .validate()
             .map_err(|e| inv("controller", e.to_string()))?;
         // Robot.
-        let r = &file.robot;
-        let locks: Vec<(&str, f64)> = r.lock.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-        let model: Model<6> = match r.model.as_str() {
-            "panda6" | "panda7" => {
-                let mut chain = Chain::from_urdf_str(
-                    panda::PANDA_URDF,
-                    "models/panda/panda.urdf",
-                    &LoadOptions {
-                        tool_frame: r.tool.clone().unwrap_or(panda::TOOL_FRAME.into()),
-                        ..panda::load_options()
-                    },
-                )
-                .map_err(|e| inv("robot.model", e.to_string()))?;
-                if r.model == "panda6" && !r.lock.contains_key(panda::LOCKED_JOINT) {
-                    chain
-                        .lock(panda::LOCKED_JOINT, panda::LOCKED_VALUE)
-                        .map_err(|e| inv("robot.lock", e.to_string()))?;
-                }
-                for (j, v) in &locks {
-                    chain
-                        .lock(j, *v)
-                        .map_err(|e| inv("robot.lock", e.to_string()))?;
-                }
-                Model::from_chain(&chain).map_err(|e| {
-                    inv(
-                        "robot.model",
-                        format!(
-                            "{e} (the controller needs a 6-DoF arm: lock joints with robot.lock)"
-                        ),
-                    )
-                })?
+        let chain = load_chain(&file.robot, &src, base)?;
+        let (arm, start_position, start_orientation) = match chain.dof() {
+            6 => {
+                let (a, p, r) = arm_parts::<6>(&chain, &file, &src)?;
+                (Arm::Six(a), p, r)
             }
-            path => {
-                let p = base.map_or_else(|| Path::new(path).to_path_buf(), |b| b.join(path));
-                let Some(tool) = r.tool.clone() else {
-                    return Err(inv(
-                        "robot.tool",
-                        format!("a URDF robot ({path}) needs its tool frame"),
-                    ));
-                };
-                let policy = match r.inertia.as_str() {
-                    "physical" => InertiaPolicy::Physical,
-                    "base-parameters" => InertiaPolicy::BaseParameters,
-                    other => {
-                        return Err(inv(
-                            "robot.inertia",
-                            format!("`{other}`: expected `physical` or `base-parameters`"),
-                        ))
-                    }
-                };
-                Model::from_urdf_file(
-                    &p,
-                    &LoadOptions {
-                        inertia_policy: policy,
-                        ..LoadOptions::tool(&tool)
-                    },
-                    &locks,
-                )
-                .map_err(|e| inv("robot.model", e.to_string()))?
+            7 => {
+                let (a, p, r) = arm_parts::<7>(&chain, &file, &src)?;
+                (Arm::Seven(a), p, r)
+            }
+            n => {
+                return Err(inv(
+                    "robot.model",
+                    format!(
+                        "the arm has {n} joints; the controller takes 6 or 7: lock joints \
+                         with robot.lock"
+                    ),
+                ))
             }
         };
-        if r.q0.len() != 6 {
-            return Err(inv(
-                "robot.q0",
-                format!(
-                    "needs 6 values (the arm's degrees of freedom: {}), got {}",
-                    model.joint_names().join(", "),
-                    r.q0.len()
-                ),
-            ));
-        }
-        finite(&src, "robot.q0", &r.q0)?;
-        let q0 = JointVec::<6>::from_column_slice(&r.q0);
-        let l = model.limits();
-        for i in 0..6 {
-            if q0[i] < l.lower[i] || q0[i] > l.upper[i] {
-                return Err(inv(
-                    "robot.q0",
-                    format!(
-                        "joint {} = {} rad is outside its limits [{}, {}]",
-                        model.joint_names()[i],
-                        q0[i],
-                        l.lower[i],
-                        l.upper[i]
-                    ),
-                ));
-            }
-        }
-        let mut data = Data::new(&model);
-        forward_kinematics(&model, &mut data, &q0);
-        let start_position = data.o_t_ee.translation.vector;
-        let start_orientation = UnitQuaternion::from_rotation_matrix(&data.o_t_ee.rotation);
         // Obstacles.
         if file.obstacles.len() > safeteach::MAX_OBSTACLES {
             return Err(inv(
@@ -979,56 +987,184 @@ impl Scenario {
                 format!("must be in 1..=1000, got {}", p.substeps),
             ));
         }
-        let friction = per_joint(&src, "plant.joint_friction", &p.joint_friction)?;
-        if friction.iter().any(|x| *x < 0.0) {
-            return Err(inv("plant.joint_friction", "must be ≥ 0".into()));
-        }
-        let scale = per_joint(&src, "plant.mass_scale", &p.mass_scale)?;
-        if scale.iter().any(|x| *x <= 0.0) {
-            return Err(inv(
-                "plant.mass_scale",
-                format!("must be > 0, got {:?}", scale.as_slice()),
-            ));
-        }
-        let mut bodies: [Body; 6] = *model.bodies();
-        for (i, b) in bodies.iter_mut().enumerate() {
-            b.mass *= scale[i];
-            b.inertia *= scale[i];
-        }
-        if let Some(pl) = &p.payload {
-            finite(&src, "plant.payload.com", &pl.com)?;
-            if !(pl.mass.is_finite() && pl.mass >= 0.0) {
-                return Err(inv(
-                    "plant.payload.mass",
-                    format!("must be ≥ 0, got {}", pl.mass),
-                ));
-            }
-            let com = model.tool_placement() * nalgebra::Point3::from(Vector3::from(pl.com));
-            let point = Body {
-                mass: pl.mass,
-                com: com.coords,
-                inertia: nalgebra::Matrix3::zeros(),
-            };
-            bodies[5] = bodies[5].merged(&point);
-        }
-        let plant_model = model
-            .with_bodies(bodies)
-            .map_err(|e| inv("plant", e.to_string()))?;
         Ok(Self {
             source: src,
-            model,
-            plant_model,
-            q0,
+            arm,
             start_position,
             start_orientation,
             obstacles,
             obstacle_velocities,
             trajectory: Trajectory::new(waypoints),
             operator,
-            friction,
             file,
         })
     }
+}
+
+/// The chain of `[robot]`: the built-in Panda (`panda6` locks joint 7 at −π/2 unless the file
+/// locks it itself) or a URDF file relative to `base`, with the file's locks.
+fn load_chain(r: &RobotSpec, src: &str, base: Option<&Path>) -> Result<Chain, ScenarioError> {
+    let inv = |field: &str, reason: String| ScenarioError::Invalid {
+        file: src.into(),
+        field: field.into(),
+        reason,
+    };
+    let mut chain = match r.model.as_str() {
+        "panda6" | "panda7" => {
+            let mut chain = Chain::from_urdf_str(
+                panda::PANDA_URDF,
+                "models/panda/panda.urdf",
+                &LoadOptions {
+                    tool_frame: r.tool.clone().unwrap_or(panda::TOOL_FRAME.into()),
+                    ..panda::load_options()
+                },
+            )
+            .map_err(|e| inv("robot.model", e.to_string()))?;
+            if r.model == "panda6" && !r.lock.contains_key(panda::LOCKED_JOINT) {
+                chain
+                    .lock(panda::LOCKED_JOINT, panda::LOCKED_VALUE)
+                    .map_err(|e| inv("robot.lock", e.to_string()))?;
+            }
+            chain
+        }
+        path => {
+            let p = base.map_or_else(|| Path::new(path).to_path_buf(), |b| b.join(path));
+            let Some(tool) = r.tool.clone() else {
+                return Err(inv(
+                    "robot.tool",
+                    format!("a URDF robot ({path}) needs its tool frame"),
+                ));
+            };
+            let policy = match r.inertia.as_str() {
+                "physical" => InertiaPolicy::Physical,
+                "base-parameters" => InertiaPolicy::BaseParameters,
+                other => {
+                    return Err(inv(
+                        "robot.inertia",
+                        format!("`{other}`: expected `physical` or `base-parameters`"),
+                    ))
+                }
+            };
+            Chain::from_urdf_file(
+                &p,
+                &LoadOptions {
+                    inertia_policy: policy,
+                    ..LoadOptions::tool(&tool)
+                },
+            )
+            .map_err(|e| inv("robot.model", e.to_string()))?
+        }
+    };
+    for (j, v) in &r.lock {
+        chain
+            .lock(j, *v)
+            .map_err(|e| inv("robot.lock", e.to_string()))?;
+    }
+    Ok(chain)
+}
+
+/// The arm's parts for `N` joints: the controller's model (with the armature), the start
+/// configuration within the limits and the tool's start pose, the plant's model with the
+/// file's mass scale and payload, and its friction.
+fn arm_parts<const N: usize>(
+    chain: &Chain,
+    file: &ScenarioFile,
+    src: &str,
+) -> Result<(ArmParts<N>, Vector3<f64>, UnitQuaternion<f64>), ScenarioError> {
+    let inv = |field: &str, reason: String| ScenarioError::Invalid {
+        file: src.into(),
+        field: field.into(),
+        reason,
+    };
+    let r = &file.robot;
+    let armature = per_joint::<N>(src, "robot.armature", &r.armature)?;
+    if armature.iter().any(|x| *x < 0.0) {
+        return Err(inv(
+            "robot.armature",
+            format!("must be ≥ 0 (kg m²), got {:?}", armature.as_slice()),
+        ));
+    }
+    let model = Model::<N>::from_chain(chain)
+        .and_then(|m| m.with_armature(armature))
+        .map_err(|e| inv("robot.model", e.to_string()))?;
+    if r.q0.len() != N {
+        return Err(inv(
+            "robot.q0",
+            format!(
+                "needs {N} values (the arm's degrees of freedom: {}), got {}",
+                model.joint_names().join(", "),
+                r.q0.len()
+            ),
+        ));
+    }
+    finite(src, "robot.q0", &r.q0)?;
+    let q0 = JointVec::<N>::from_column_slice(&r.q0);
+    let l = model.limits();
+    for i in 0..N {
+        if q0[i] < l.lower[i] || q0[i] > l.upper[i] {
+            return Err(inv(
+                "robot.q0",
+                format!(
+                    "joint {} = {} rad is outside its limits [{}, {}]",
+                    model.joint_names()[i],
+                    q0[i],
+                    l.lower[i],
+                    l.upper[i]
+                ),
+            ));
+        }
+    }
+    let mut data = Data::new(&model);
+    forward_kinematics(&model, &mut data, &q0);
+    let start_position = data.o_t_ee.translation.vector;
+    let start_orientation = UnitQuaternion::from_rotation_matrix(&data.o_t_ee.rotation);
+    // The plant: friction, mass scale, payload.
+    let p = &file.plant;
+    let friction = per_joint::<N>(src, "plant.joint_friction", &p.joint_friction)?;
+    if friction.iter().any(|x| *x < 0.0) {
+        return Err(inv("plant.joint_friction", "must be ≥ 0".into()));
+    }
+    let scale = per_joint::<N>(src, "plant.mass_scale", &p.mass_scale)?;
+    if scale.iter().any(|x| *x <= 0.0) {
+        return Err(inv(
+            "plant.mass_scale",
+            format!("must be > 0, got {:?}", scale.as_slice()),
+        ));
+    }
+    let mut bodies: [Body; N] = *model.bodies();
+    for (i, b) in bodies.iter_mut().enumerate() {
+        b.mass *= scale[i];
+        b.inertia *= scale[i];
+    }
+    if let Some(pl) = &p.payload {
+        finite(src, "plant.payload.com", &pl.com)?;
+        if !(pl.mass.is_finite() && pl.mass >= 0.0) {
+            return Err(inv(
+                "plant.payload.mass",
+                format!("must be ≥ 0, got {}", pl.mass),
+            ));
+        }
+        let com = model.tool_placement() * nalgebra::Point3::from(Vector3::from(pl.com));
+        let point = Body {
+            mass: pl.mass,
+            com: com.coords,
+            inertia: nalgebra::Matrix3::zeros(),
+        };
+        bodies[N - 1] = bodies[N - 1].merged(&point);
+    }
+    let plant_model = model
+        .with_bodies(bodies)
+        .map_err(|e| inv("plant", e.to_string()))?;
+    Ok((
+        ArmParts {
+            model,
+            plant_model,
+            q0,
+            friction,
+        },
+        start_position,
+        start_orientation,
+    ))
 }
 
 /// A `u64` seed in TOML, whose integers are `i64`: written as an integer up to `i64::MAX` and as

@@ -398,7 +398,10 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         .iter()
         .map(|x| x.record.tank_energy)
         .fold(f64::INFINITY, |b, c| if c < b { c } else { b });
-    let max_abs_tau = s.iter().map(|x| x.tau.amax()).fold(0.0, f64::max);
+    let max_abs_tau = s
+        .iter()
+        .flat_map(|x| x.tau.iter())
+        .fold(0.0, |m: f64, x| m.max(x.abs()));
     let max_rate = s
         .iter()
         .map(|x| x.record.max_torque_rate)

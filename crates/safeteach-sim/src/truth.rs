@@ -17,7 +17,7 @@
 //!   filter was not in force),
 //! - the plant integrated to the end (all the scenario's steps were simulated).
 
-use crate::run::{RunResult, Sample};
+use crate::run::{joint_vec, RunResult, Sample};
 use crate::scenario::Scenario;
 use nalgebra::Vector3;
 use safeteach::barrier::shape::{shape_values, signed_distance};
@@ -56,13 +56,21 @@ pub struct ToolState {
 /// was at the sample's time ([`Scenario::obstacle_at`]), the distance and the barrier value `h`
 /// (31) of the tool's velocity relative to it, with the scenario's `a_br`.
 pub fn tool_states(scenario: &Scenario, samples: &[Sample]) -> Vec<ToolState> {
-    let model = &scenario.plant_model;
+    crate::with_arm!(&scenario.arm, a => tool_states_of(scenario, &a.plant_model, samples))
+}
+
+fn tool_states_of<const N: usize>(
+    scenario: &Scenario,
+    model: &safeteach_dynamics::Model<N>,
+    samples: &[Sample],
+) -> Vec<ToolState> {
     let a_br = scenario.file.controller.a_br;
     let mut data = Data::new(model);
     samples
         .iter()
         .map(|s| {
-            forward_kinematics_velocity(model, &mut data, &s.q, &s.qd);
+            let (q, qd) = (joint_vec::<N>(&s.q), joint_vec::<N>(&s.qd));
+            forward_kinematics_velocity(model, &mut data, &q, &qd);
             let rho = data.o_t_ee.translation.vector;
             let tv = data.tool_velocity;
             let v = Vector3::new(tv[0], tv[1], tv[2]);

@@ -23,6 +23,7 @@
 
 use safeteach::{StepFlag, StepStatus};
 use safeteach_dynamics::{forward_kinematics, mass_matrix, Data};
+use safeteach_sim::run::joint_vec;
 mod common;
 use common::egg_edited_run;
 
@@ -62,7 +63,7 @@ fn balance_of(dt: f64, from: &str, to: &str) -> Balance {
     assert!(r.plant_failure.is_none());
     let s = &r.samples;
     assert_eq!(s.len(), (sc.file.duration / dt).round() as usize);
-    let model = &sc.plant_model;
+    let model = &sc.arm.six().expect("six joints").plant_model;
     let mut data = Data::new(model);
     let mut w0 = None;
     let (mut ports_ext, mut ports_ref, mut uncredited, mut extra, mut alpha_credit) =
@@ -86,9 +87,10 @@ fn balance_of(dt: f64, from: &str, to: &str) -> Balance {
             "tank_limit at t = {}",
             rec.time
         );
-        forward_kinematics(model, &mut data, &x.q);
+        forward_kinematics(model, &mut data, &joint_vec::<6>(&x.q));
         mass_matrix(model, &mut data);
-        let kinetic = 0.5 * x.qd.dot(&(data.mass * x.qd));
+        let qd = joint_vec::<6>(&x.qd);
+        let kinetic = 0.5 * qd.dot(&(data.mass * qd));
         let w = kinetic + 0.5 * rec.dxi.dot(&(rec.k_prime * rec.dxi)) + rec.tank_energy;
         let w0 = *w0.get_or_insert(w);
         let e = rec.xid - rec.xid_ref;
@@ -116,7 +118,7 @@ fn balance_of(dt: f64, from: &str, to: &str) -> Balance {
             variation += (p_ext - pe).abs() + (p_ref - pr).abs() + (diss - pd).abs();
         }
         if let Some(next) = s.get(k + 1) {
-            variation += x.qd.norm() * (next.tau - x.tau).norm();
+            variation += qd.norm() * (joint_vec::<6>(&next.tau) - joint_vec::<6>(&x.tau)).norm();
         }
         prev = Some((p_ext, p_ref, diss));
         assert!(!rec.flags.contains(StepFlag::DampingIncreased));

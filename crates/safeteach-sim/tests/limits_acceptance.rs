@@ -16,7 +16,7 @@ use safeteach::{Obstacle, StepStatus};
 use safeteach_dynamics::{forward_kinematics, gravity, tool_jacobian, Data};
 mod common;
 use common::egg_edited_run;
-use safeteach_sim::run::RunResult;
+use safeteach_sim::run::{joint_vec, RunResult};
 use safeteach_sim::scenario::Scenario;
 use safeteach_sim::summary::passivity;
 use safeteach_sim::truth::SAFE_TOLERANCE_M;
@@ -31,7 +31,7 @@ fn assert_acceptance(
     safe: bool,
     passive: bool,
 ) -> (f64, f64) {
-    let m = &sc.model;
+    let m = &sc.arm.six().expect("six joints").model;
     let lim = m.limits();
     let mut d = Data::new(m);
     assert!(r.plant_failure.is_none(), "{name}: plant failure");
@@ -49,9 +49,9 @@ fn assert_acceptance(
             "{name}: {} at t = {t}",
             s.record.status
         );
-        forward_kinematics(m, &mut d, &s.q);
+        forward_kinematics(m, &mut d, &joint_vec::<6>(&s.q));
         gravity(m, &mut d);
-        let ng = s.tau - d.gravity;
+        let ng = joint_vec::<6>(&s.tau) - d.gravity;
         if let Some(p) = prev_ng {
             let rate = (ng - p).amax() / 1e-3;
             max_rate = max_rate.max(rate);
@@ -120,7 +120,7 @@ fn an_abrupt_strong_push_keeps_every_limit() {
 /// held by `τ = G(q) + f J_linᵀ n`, so `f ≤ (τ_max,j − sign(c_j) G_j) / |c_j|` for every joint
 /// with `c = J_linᵀ n`. Dynamics only add to what the joints must deliver.
 fn holding_capacity(sc: &Scenario, q: &nalgebra::SVector<f64, 6>) -> f64 {
-    let m = &sc.model;
+    let m = &sc.arm.six().expect("six joints").model;
     let mut d = Data::new(m);
     forward_kinematics(m, &mut d, q);
     gravity(m, &mut d);
@@ -150,7 +150,7 @@ fn a_stiff_abrupt_hand_within_the_arms_strength_keeps_every_limit() {
         ],
         "stiff-hand",
     );
-    let cap = holding_capacity(&sc, &sc.q0);
+    let cap = holding_capacity(&sc, &sc.arm.six().expect("six joints").q0);
     assert!(cap > 55.0, "the premise: the arm holds {cap:.1} N");
     let (_, rate) = assert_acceptance("stiff abrupt hand", &sc, &r, true, true);
     assert!(
@@ -180,7 +180,7 @@ fn a_push_beyond_the_arms_strength_keeps_every_limit_of_the_robot() {
         .iter()
         .find(|s| s.record.time >= grasp)
         .expect("the run reaches the grasp");
-    let cap = holding_capacity(&sc, &at_grasp.q);
+    let cap = holding_capacity(&sc, &joint_vec::<6>(&at_grasp.q));
     println!("the arm can hold {cap:.1} N toward the egg at the grasp");
     assert!(
         cap < 120.0,

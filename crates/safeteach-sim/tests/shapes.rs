@@ -9,7 +9,7 @@ use safeteach::{Obstacle, StepStatus};
 use safeteach_dynamics::{forward_kinematics, Data};
 mod common;
 use common::{egg_edited_run, run_untimed};
-use safeteach_sim::run::RunResult;
+use safeteach_sim::run::{joint_vec, RunResult};
 use safeteach_sim::scenario::{Scenario, EGG_TOML};
 use safeteach_sim::truth::SAFE_TOLERANCE_M;
 
@@ -146,7 +146,7 @@ fn radius_is_the_former_safety_distance_and_normals_are_normalised() {
 /// constrained steps.
 fn kept_out(name: &str, sc: &Scenario, r: &RunResult) -> (Vec<f64>, usize) {
     assert!(r.plant_failure.is_none(), "{name}: plant failure");
-    let m = &sc.model;
+    let m = &sc.arm.six().expect("six joints").model;
     let mut d = Data::new(m);
     let mut closest = vec![f64::INFINITY; sc.obstacles.len()];
     let mut active = 0;
@@ -160,7 +160,7 @@ fn kept_out(name: &str, sc: &Scenario, r: &RunResult) -> (Vec<f64>, usize) {
         if s.record.status == StepStatus::Constrained {
             active += 1;
         }
-        forward_kinematics(m, &mut d, &s.q);
+        forward_kinematics(m, &mut d, &joint_vec::<6>(&s.q));
         let rho: Vector3<f64> = d.o_t_ee.translation.vector;
         for (i, c) in closest.iter_mut().enumerate() {
             let phi = signed_distance(&sc.obstacle_at(i, t), &rho).phi;

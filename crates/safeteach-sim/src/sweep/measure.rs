@@ -26,8 +26,7 @@ pub fn measure(
     )?;
     let dt = sc.file.controller.dt;
     let truth = RunTruth::measure(sc, &r);
-    let model = &sc.plant_model;
-    let eff = model.limits().effort;
+    let eff = sc.arm.effort();
     let mut c = RunRowCore {
         min_h: truth.min_h.map_or(f64::INFINITY, |b| b.h),
         min_margin: truth.closest.map_or(f64::INFINITY, |a| a.margin_m),
@@ -54,10 +53,10 @@ pub fn measure(
         if !s.tau.iter().all(|x| x.is_finite()) {
             c.non_finite_command = true;
         }
-        c.max_tau = c.max_tau.max(s.tau.amax());
-        for i in 0..6 {
-            if eff[i].is_finite() && eff[i] > 0.0 {
-                c.max_effort_ratio = c.max_effort_ratio.max(s.tau[i].abs() / eff[i]);
+        c.max_tau = c.max_tau.max(s.tau.iter().fold(0.0, |m, x| m.max(x.abs())));
+        for (t, e) in s.tau.iter().zip(&eff).take(r.dof) {
+            if e.is_finite() && *e > 0.0 {
+                c.max_effort_ratio = c.max_effort_ratio.max(t.abs() / e);
             }
         }
         c.max_torque_rate = c.max_torque_rate.max(rec.max_torque_rate);
