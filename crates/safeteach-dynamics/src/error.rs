@@ -78,6 +78,16 @@ pub enum DynamicsError {
         /// Joint name.
         joint: String,
     },
+    /// A link that is not a frame of the model (not on the chain from the base to the tool).
+    #[error("link `{link}` is not on the chain of robot `{robot}`; its links are: {}", known.join(", "))]
+    UnknownLink {
+        /// The name asked for.
+        link: String,
+        /// Robot name (from the URDF).
+        robot: String,
+        /// The links of the chain, base to tool.
+        known: Vec<String>,
+    },
     /// A lock value outside the joint's limits.
     #[error("lock value {value} rad for joint `{joint}` is outside its limits [{lower}, {upper}]")]
     LockOutsideLimits {

@@ -19,6 +19,7 @@
 pub mod algorithm;
 mod data;
 mod error;
+pub mod fr3;
 mod model;
 pub mod panda;
 pub mod spatial;
@@ -31,12 +32,16 @@ pub use algorithm::crba::mass_matrix;
 pub use algorithm::jacobian::{jacobian_time_variation, tool_jacobian, tool_jacobian_dot_qd};
 pub use algorithm::kinematics::{forward_kinematics, forward_kinematics_velocity};
 pub use algorithm::operational_space::{damped_inverse, operational_space, OperationalSpaceStatus};
+pub use algorithm::point::{
+    point_jacobian, point_jacobian_dot_qd, point_kinematics, point_position, point_velocity,
+    PointKinematics,
+};
 pub use algorithm::rnea::{coriolis_qd, gravity, inverse_dynamics, nonlinear_effects};
 pub use algorithm::{compute_all_terms, compute_control_terms};
 pub use data::Data;
 pub use error::DynamicsError;
-pub use model::{Body, InertiaPolicy, JointLimits, Model};
-pub use urdf::{Chain, ChainJoint, LoadOptions};
+pub use model::{Body, FrameRef, InertiaPolicy, JointLimits, Model};
+pub use urdf::{Chain, ChainJoint, ChainLink, LoadOptions};
 
 use nalgebra::{SMatrix, SVector};
 

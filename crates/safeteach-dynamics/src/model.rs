@@ -59,6 +59,28 @@ impl Body {
     }
 }
 
+/// A frame rigidly attached to the arm, resolved once by [`Model::frame`]: the moving body that
+/// carries it (or the fixed base) and its pose in that body's moving frame. `N` ties it to the
+/// model type it came from, so its body index is always a valid degree of freedom; it is `Copy`
+/// and holds no name, for use in the control step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameRef<const N: usize> {
+    pub(crate) body: Option<usize>,
+    pub(crate) placement: IsometryMatrix3<f64>,
+}
+
+impl<const N: usize> FrameRef<N> {
+    /// Index of the degree of freedom whose moving frame carries this frame (`0..N`), or `None`
+    /// for a frame fixed to the base (it never moves: zero velocity and Jacobian).
+    pub fn body(&self) -> Option<usize> {
+        self.body
+    }
+    /// Pose of the frame in the carrying joint's moving frame (or in the base frame).
+    pub fn placement(&self) -> &IsometryMatrix3<f64> {
+        &self.placement
+    }
+}
+
 /// How strictly link inertias are checked when loading.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum InertiaPolicy {
@@ -105,6 +127,8 @@ pub struct Model<const N: usize> {
     pub(crate) base_link: String,
     pub(crate) tool_frame: String,
     pub(crate) locked: Vec<(String, f64)>,
+    /// Every link of the chain (base to tool) with the frame it resolves to.
+    pub(crate) frames: Vec<(String, FrameRef<N>)>,
 }
 
 impl<const N: usize> Model<N> {
@@ -148,7 +172,7 @@ impl<const N: usize> Model<N> {
         let j = &chain.joints;
         let vec = |f: &dyn Fn(usize) -> f64| JointVec::<N>::from_fn(|i, _| f(i));
         let bodies: [Body; N] = std::array::from_fn(|i| j[i].body);
-        let model = Self {
+        let mut model = Self {
             name: chain.robot_name.clone(),
             joint_names: j.iter().map(|x| x.name.clone()).collect(),
             placements: std::array::from_fn(|i| j[i].placement),
@@ -165,7 +189,24 @@ impl<const N: usize> Model<N> {
             base_link: chain.base_link.clone(),
             tool_frame: chain.tool_frame.clone(),
             locked: chain.locked.clone(),
+            frames: Vec::with_capacity(chain.links.len()),
         };
+        for l in &chain.links {
+            if l.body.is_some_and(|b| b >= N) {
+                return Err(DynamicsError::BadValue {
+                    element: "link",
+                    name: l.name.clone(),
+                    field: "body",
+                    value: format!("{:?}", l.body),
+                    reason: "not a degree of freedom of the chain",
+                });
+            }
+            let frame = FrameRef {
+                body: l.body,
+                placement: l.placement,
+            };
+            model.frames.push((l.name.clone(), frame));
+        }
         model.check_mass_matrix()?;
         Ok(model)
     }
@@ -248,6 +289,31 @@ impl<const N: usize> Model<N> {
     /// Tool frame (link) name.
     pub fn tool_frame(&self) -> &str {
         &self.tool_frame
+    }
+    /// The frame of a URDF link of the chain from the base to the tool: links merged into a
+    /// moving body by fixed joints (`panda_link8`, `panda_hand`), links of locked joints (in
+    /// `panda6`, `panda_link7` rides on `panda_joint6`'s body) and links before the first moving
+    /// joint (the base: fixed). Errors name the link, the robot and every link that is known.
+    pub fn frame(&self, link: &str) -> Result<FrameRef<N>, DynamicsError> {
+        match self.frames.iter().find(|(name, _)| name == link) {
+            Some((_, frame)) => Ok(*frame),
+            None => Err(DynamicsError::UnknownLink {
+                link: link.to_string(),
+                robot: self.name.clone(),
+                known: self.link_names().map(str::to_string).collect(),
+            }),
+        }
+    }
+    /// Names of the links [`Model::frame`] resolves, base to tool.
+    pub fn link_names(&self) -> impl Iterator<Item = &str> {
+        self.frames.iter().map(|(name, _)| name.as_str())
+    }
+    /// The tool frame as a [`FrameRef`] (the last moving body and [`Model::tool_placement`]).
+    pub fn tool_frame_ref(&self) -> FrameRef<N> {
+        FrameRef {
+            body: N.checked_sub(1),
+            placement: self.tool_placement,
+        }
     }
     /// Joints locked when the model was built, with their values (rad).
     pub fn locked(&self) -> &[(String, f64)] {

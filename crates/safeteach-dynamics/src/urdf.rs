@@ -55,6 +55,19 @@ pub struct ChainJoint {
     pub body: Body,
 }
 
+/// A link of the chain's path and where it sits: which degree of freedom carries it and its pose
+/// in that joint's moving frame.
+#[derive(Clone, Debug)]
+pub struct ChainLink {
+    /// URDF link name.
+    pub name: String,
+    /// Index in [`Chain::joints`] of the degree of freedom that carries the link; `None` for a
+    /// link fixed to the base (the base itself and every link before the first moving joint).
+    pub body: Option<usize>,
+    /// Pose of the link frame in that joint's moving frame (or in the base frame).
+    pub placement: IsometryMatrix3<f64>,
+}
+
 /// A serial chain read from a URDF, with a run-time number of degrees of freedom; joints can be
 /// locked before it becomes a [`crate::Model`] of fixed size.
 #[derive(Clone, Debug)]
@@ -71,6 +84,9 @@ pub struct Chain {
     pub joints: Vec<ChainJoint>,
     /// Tool frame pose in the last moving frame.
     pub tool_placement: IsometryMatrix3<f64>,
+    /// Every link on the path from the base to the tool, base first (the tool frame last), with
+    /// the body that carries it; kept up to date by [`Chain::lock`].
+    pub links: Vec<ChainLink>,
     /// Gravity (m/s², base frame).
     pub gravity: Vector3<f64>,
     /// Joints locked so far, with values.
@@ -396,6 +412,7 @@ impl Chain {
         let policy = options.inertia_policy;
 
         let mut joints: Vec<ChainJoint> = Vec::new();
+        let mut links: Vec<ChainLink> = Vec::with_capacity(path.len() + 1);
         let mut t = IsometryMatrix3::identity(); // current link frame in the current moving frame
         let mut links_on_path = vec![base];
         links_on_path.extend(path.iter().map(|j| j.child.link.as_str()));
@@ -421,6 +438,11 @@ impl Chain {
                     t *= origin;
                 }
             }
+            links.push(ChainLink {
+                name: link_name.to_string(),
+                body: joints.len().checked_sub(1),
+                placement: t,
+            });
             let Some(owner) = joints.last_mut() else {
                 continue;
             }; // base: fixed, carries nothing
@@ -454,6 +476,7 @@ impl Chain {
             tool_frame: tool.to_string(),
             joints,
             tool_placement: t,
+            links,
             gravity: options.gravity,
             locked: Vec::new(),
         })
@@ -490,6 +513,18 @@ impl Chain {
         match self.joints.get_mut(i) {
             Some(next) => next.placement = t * next.placement,
             None => self.tool_placement = t * self.tool_placement,
+        }
+        // The links the locked joint carried now ride on its parent (or the base), the same
+        // way as the tool; those beyond it keep their body, one index lower.
+        for link in &mut self.links {
+            match link.body {
+                Some(b) if b == i => {
+                    link.body = i.checked_sub(1);
+                    link.placement = t * link.placement;
+                }
+                Some(b) if b > i => link.body = Some(b - 1),
+                _ => {}
+            }
         }
         self.locked.push((joint.to_string(), value));
         Ok(())

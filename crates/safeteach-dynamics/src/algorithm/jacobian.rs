@@ -1,17 +1,14 @@
 //! Tool-frame Jacobian `J(q)` and its time variation `J̇(q, q̇)`, in the base frame at the
 //! tool origin (Pinocchio's `LOCAL_WORLD_ALIGNED`), rows `[vx, vy, vz, wx, wy, wz]`.
 
+use super::point::{classical_acceleration, jacobian_at};
 use crate::spatial::{ang, join, lin};
-use crate::{Data, Model, Vec6};
+use crate::{Data, Model};
 
 /// `J` with columns `[zᵢ × (p_ee − pᵢ); zᵢ]`. Requires `forward_kinematics`; fills `jacobian`.
 pub fn tool_jacobian<const N: usize>(_model: &Model<N>, data: &mut Data<N>) {
     let pe = data.o_t_ee.translation.vector;
-    for i in 0..N {
-        let z = data.joint_axis[i];
-        let l = z.cross(&(pe - data.joint_origin[i]));
-        data.jacobian.set_column(i, &join(&l, &z));
-    }
+    data.jacobian = jacobian_at(data, N, &pe);
 }
 
 /// `J̇ q̇`, the classical tool acceleration at `q̈ = 0` without gravity:
@@ -19,15 +16,8 @@ pub fn tool_jacobian<const N: usize>(_model: &Model<N>, data: &mut Data<N>) {
 /// `J̇ q̇ = [A_v + α × p_ee + ω × v_ee; α]`. Requires `forward_kinematics_velocity`;
 /// fills `jdot_qd`.
 pub fn tool_jacobian_dot_qd<const N: usize>(_model: &Model<N>, data: &mut Data<N>) {
-    let mut a = Vec6::zeros();
-    for i in 0..N {
-        a += data.bias[i];
-    }
     let pe = data.o_t_ee.translation.vector;
-    let alpha = ang(&a);
-    let w = ang(&data.tool_velocity);
-    let ve = lin(&data.tool_velocity);
-    data.jdot_qd = join(&(lin(&a) + alpha.cross(&pe) + w.cross(&ve)), &alpha);
+    data.jdot_qd = classical_acceleration(data, N, &pe, &data.tool_velocity);
 }
 
 /// The matrix `J̇`: column `i` is `d/dt [zᵢ × (p_ee − pᵢ); zᵢ]` with `żᵢ = ωᵢ × zᵢ`,

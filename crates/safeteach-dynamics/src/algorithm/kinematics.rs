@@ -1,6 +1,6 @@
 //! Forward kinematics: every joint frame, the tool frame, and the spatial velocities.
 
-use crate::spatial::{ang, join, motion_cross, skew, SpatialInertia};
+use crate::spatial::{join, motion_cross, skew, SpatialInertia};
 use crate::{Data, JointVec, Model, Vec6};
 use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, Unit, Vector3};
 
@@ -78,8 +78,5 @@ pub fn forward_kinematics_velocity<const N: usize>(
         data.velocity[i] = v;
         data.bias[i] = motion_cross(&v, &sq);
     }
-    let w = ang(&v);
-    let p = data.o_t_ee.translation.vector;
-    let lin = crate::spatial::lin(&v) + w.cross(&p);
-    data.tool_velocity = join(&lin, &w);
+    data.tool_velocity = super::point::twist_at(&v, &data.o_t_ee.translation.vector);
 }

@@ -7,6 +7,7 @@ pub mod crba;
 pub mod jacobian;
 pub mod kinematics;
 pub mod operational_space;
+pub mod point;
 pub mod rnea;
 
 use crate::{Data, JointVec, Model};
