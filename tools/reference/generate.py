@@ -10,6 +10,7 @@ It writes one JSON file per case into crates/safeteach-dynamics/tests/data/refer
     panda7.json     models/panda/panda.urdf, tool frame panda_hand_tcp, 7 DoF
     panda6.json     the same URDF with panda_joint7 locked at -pi/2 (pin.buildReducedModel), 6 DoF
     ur5.json        models/ur5/ur5.urdf, tool frame tool0, 6 DoF
+    fr3.json        models/fr3/fr3.urdf (FR3 with the Franka Hand), tool frame hand_tcp, 7 DoF
     planar_2r.json  crates/safeteach-dynamics/tests/data/planar_2r.urdf, tool frame tool, 2 DoF
 
 Every state is drawn from numpy.random.default_rng(seed) with the seed written in the file, so the
@@ -51,15 +52,37 @@ OUT_DIR = REPO / "crates" / "safeteach-dynamics" / "tests" / "data" / "reference
 GENERATOR = "tools/reference/generate.py"
 GRAVITY = (0.0, 0.0, -9.81)
 
+# Points on links (link, offset in the link frame, m) whose position, Jacobian and classical
+# acceleration are written per state: links merged by fixed joints (link8, hand), the link of the
+# joint panda6 locks (link7), the elbow and forearm, and the base (fixed: zero Jacobian).
+ARM_POINTS = [
+    ("link0", (0.1, -0.05, 0.2)),
+    ("link3", (0.04, 0.03, -0.06)),
+    ("link4", (-0.05, 0.1, 0.02)),
+    ("link5", (0.0, 0.05, -0.15)),
+    ("link7", (0.02, -0.01, 0.08)),
+    ("link8", (0.0, 0.0, 0.0)),
+    ("hand", (0.0, 0.03, 0.06)),
+]
+PANDA_POINTS = [("panda_" + link, offset) for link, offset in ARM_POINTS]
+
 # Seeds of numpy.random.default_rng, one per case (also written into each file).
 CASES = [
-    dict(name="panda7", urdf="models/panda/panda.urdf", tool="panda_hand_tcp", locked={}, seed=20260701),
+    dict(
+        name="panda7",
+        urdf="models/panda/panda.urdf",
+        tool="panda_hand_tcp",
+        locked={},
+        seed=20260701,
+        points=PANDA_POINTS,
+    ),
     dict(
         name="panda6",
         urdf="models/panda/panda.urdf",
         tool="panda_hand_tcp",
         locked={"panda_joint7": -math.pi / 2},
         seed=20260702,
+        points=PANDA_POINTS,
     ),
     dict(name="ur5", urdf="models/ur5/ur5.urdf", tool="tool0", locked={}, seed=20260703),
     dict(
@@ -69,6 +92,7 @@ CASES = [
         locked={},
         seed=20260704,
     ),
+    dict(name="fr3", urdf="models/fr3/fr3.urdf", tool="hand_tcp", locked={}, seed=20260705, points=ARM_POINTS),
 ]
 
 N_RANDOM = 40  # kind "random"
@@ -363,19 +387,26 @@ def sample_states(case, model, rng):
             states.append(("near_limit", q, qd_rand(), tau_rand(), f"{names[j]} within 1e-3 of its {side} limit"))
 
     idx = {nm: i for i, nm in enumerate(names)}
-    if case["name"].startswith("panda"):
+    if case["name"].startswith("panda") or case["name"] == "fr3":
+        # the same kinematics (Franka's DH table); the FR3's joints are named joint1..7
+        pre = "panda_" if case["name"].startswith("panda") else ""
+        j2, j4, j5, j6 = (idx[f"{pre}joint{k}"] for k in (2, 4, 5, 6))
         for k in range(12):
             q = q_rand()
             if k < 4:
-                q[idx["panda_joint4"]] = hi[idx["panda_joint4"]] - rng.uniform(0.0, NEAR)
-                note = "panda_joint4 within 1e-3 of its upper limit -0.0698 (arm almost stretched)"
+                q[j4] = hi[j4] - rng.uniform(0.0, NEAR)
+                note = f"{pre}joint4 within 1e-3 of its upper limit {hi[j4]:.4f} (arm almost stretched)"
             elif k < 8:
-                q[idx["panda_joint5"]] = 0.0
-                q[idx["panda_joint6"]] = rng.uniform(-NEAR, NEAR)
-                note = "panda_joint5 = 0, |panda_joint6| <= 1e-3 (wrist: axes 5 and 7 parallel)"
+                q[j5] = 0.0
+                # the FR3's joint 6 range (0.54, 4.52) rad excludes 0: its wrist states keep q6 random
+                if lo[j6] < 0.0 < hi[j6]:
+                    q[j6] = rng.uniform(-NEAR, NEAR)
+                    note = f"{pre}joint5 = 0, |{pre}joint6| <= 1e-3 (wrist: axes 5 and 7 parallel)"
+                else:
+                    note = f"{pre}joint5 = 0 ({pre}joint6 cannot reach 0)"
             else:
-                q[idx["panda_joint2"]] = 0.0
-                note = "panda_joint2 = 0 (axes 1 and 3 collinear; singular for the 6-DoF model)"
+                q[j2] = 0.0
+                note = f"{pre}joint2 = 0 (axes 1 and 3 collinear; singular for the 6-DoF model)"
             states.append(("near_singular", q, qd_rand(), tau_rand(), note))
     elif case["name"] == "ur5":
         for k in range(N_SINGULAR):
@@ -402,7 +433,8 @@ def sample_states(case, model, rng):
 
 
 def reference_fk(case, model, q):
-    if case["name"] == "panda7":
+    if case["name"] in ("panda7", "fr3"):
+        # the FR3 has the Panda's DH table, flange and hand
         return panda_fk(q)
     if case["name"] == "panda6":
         return panda_fk(np.concatenate([q, [case["locked"]["panda_joint7"]]]))
@@ -458,7 +490,61 @@ def erd_cross_check(case, model, states, checks):
     return f"example-robot-data {importlib.metadata.version('example-robot-data')}: {rel}, frames {frames}"
 
 
-def compute_state(case, model, data, fid, kind, q, qd, tau, note, checks):
+def add_point_frames(case, model):
+    """One operational frame per point of the case, at the offset in its link's frame."""
+    ids = []
+    for link, offset in case.get("points", []):
+        if not model.existFrame(link):
+            fail(f"[{case['name']}] no frame {link} for a point")
+        parent_id = model.getFrameId(link)
+        parent = model.frames[parent_id]
+        placement = parent.placement * pin.SE3(np.eye(3), np.array(offset, dtype=float))
+        name = f"point_{len(ids)}_{link}"
+        frame = pin.Frame(name, parent.parentJoint, parent_id, placement, pin.FrameType.OP_FRAME)
+        ids.append(model.addFrame(frame, False))
+    return ids
+
+
+def compute_points(model, data, point_ids, q, qd, checks, where):
+    """Position, LOCAL_WORLD_ALIGNED Jacobian and classical acceleration at qdd = 0 of each point."""
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    pin.forwardKinematics(model, data, q, qd, 0 * qd)
+    pin.updateFramePlacements(model, data)
+    out = []
+    for fid in point_ids:
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, lwa)
+        out.append(
+            dict(
+                position=np.array(data.oMf[fid].translation),
+                jdot_qd=np.concatenate([np.array(acc.linear), np.array(acc.angular)]),
+            )
+        )
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    for fid, p in zip(point_ids, out):
+        p["jacobian"] = np.array(pin.getFrameJacobian(model, data, fid, lwa))
+    pin.computeJointJacobiansTimeVariation(model, data, q, qd)
+    pin.updateFramePlacements(model, data)
+    for fid, p in zip(point_ids, out):
+        jdot = np.array(pin.getFrameJacobianTimeVariation(model, data, fid, lwa))
+        checks.close("point_jdot_qd_vs_jdot_times_qd", p["jdot_qd"], jdot @ qd, rtol=0.0, atol=1e-12, where=where)
+    # linear rows against a central difference of the position along each joint (h = 1e-6, as for
+    # Jdot: truncation ~1e-12, rounding ~1e-10 relative)
+    h = 1e-6
+    for i in range(model.nv):
+        e = np.zeros(model.nv)
+        e[i] = h
+        pos = []
+        for qq in (pin.integrate(model, q, e), pin.integrate(model, q, -e)):
+            pin.framesForwardKinematics(model, data, qq)
+            pos.append([np.array(data.oMf[fid].translation) for fid in point_ids])
+        for k, p in enumerate(out):
+            fd = (pos[0][k] - pos[1][k]) / (2 * h)
+            checks.close("point_jacobian_vs_central_difference", p["jacobian"][:3, i], fd, rtol=1e-6, atol=1e-9, where=where)
+    return [{k: floats(v) for k, v in p.items()} for p in out]
+
+
+def compute_state(case, model, data, fid, point_ids, kind, q, qd, tau, note, checks):
     n = model.nv
     lwa = pin.LOCAL_WORLD_ALIGNED
     where = f"(kind {kind}, q {q.tolist()})"
@@ -545,6 +631,8 @@ def compute_state(case, model, data, fid, kind, q, qd, tau, note, checks):
     t_floor = 1e-14 * float(np.max(np.abs(mass)) * np.max(np.abs(qdd)))
     checks.close("rnea_of_aba_vs_tau", tau_back, tau, rtol=1e-10, atol=t_floor, where=where)
 
+    points = compute_points(model, data, point_ids, q, qd, checks, where)
+
     if case["name"] == "planar_2r":
         m_cf, c_cf, g_cf = planar_closed_form(q, qd)
         checks.close("planar_mass_vs_closed_form", mass, m_cf, rtol=1e-12, where=where)
@@ -569,6 +657,7 @@ def compute_state(case, model, data, fid, kind, q, qd, tau, note, checks):
         "qdd": floats(qdd),
         "jacobian_singular_values": floats(sv),
         "jacobian_linear_singular_values": floats(sv_lin),
+        **({"points": points} if point_ids else {}),
     }
 
 
@@ -579,9 +668,10 @@ def run_case(case, date_utc):
     if not model.existFrame(case["tool"], pin.BODY):
         fail(f"[{case['name']}] no tool frame {case['tool']}")
     fid = model.getFrameId(case["tool"], pin.BODY)
+    point_ids = add_point_frames(case, model)
     data = model.createData()
     rng = np.random.default_rng(case["seed"])
-    states = [compute_state(case, model, data, fid, *s, checks) for s in sample_states(case, model, rng)]
+    states = [compute_state(case, model, data, fid, point_ids, *s, checks) for s in sample_states(case, model, rng)]
     erd_note = erd_cross_check(case, model, states, checks)
     if len(states) < 60:
         fail(f"[{case['name']}] only {len(states)} states")
@@ -609,6 +699,7 @@ def run_case(case, date_utc):
             "effort": floats(model.effortLimit),
         },
         "kinematics_cross_checked_with": erd_note,
+        "points": [{"link": link, "offset": list(offset)} for link, offset in case.get("points", [])],
         "loader": "pin.buildModelFromUrdf (fixed base); locked joints: pin.buildReducedModel",
         "conventions": {
             "matrices": "lists of rows (row-major)",
@@ -625,6 +716,10 @@ def run_case(case, date_utc):
             "qdd": "N, pin.aba(q, qd, tau)",
             "jacobian_singular_values": "min(6, N) singular values of 'jacobian', descending (numpy.linalg.svd)",
             "jacobian_linear_singular_values": "singular values of the first three rows of 'jacobian'",
+            "points": "per state, one entry per provenance.points (link, offset in the link frame, m): "
+            "'position' (3, data.oMf of an OP_FRAME at the offset), 'jacobian' (6xN, getFrameJacobian "
+            "LOCAL_WORLD_ALIGNED of that frame), 'jdot_qd' (6, getFrameClassicalAcceleration "
+            "LOCAL_WORLD_ALIGNED after forwardKinematics(q, qd, 0), linear first)",
         },
         "bodies": per_body,
     }

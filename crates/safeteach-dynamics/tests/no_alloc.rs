@@ -63,10 +63,14 @@ fn states<const N: usize>(model: &Model<N>) -> Vec<(JointVec<N>, JointVec<N>, Jo
 
 /// Runs every public algorithm once per state, each under its own measurement; returns the
 /// (name, allocations) of each and asserts all are zero.
-fn check_no_alloc<const N: usize>(label: &str, model: &Model<N>) {
+fn check_no_alloc<const N: usize>(label: &str, model: &Model<N>, links: &[&str]) {
     let mut data = Data::new(model);
+    // Points on links, resolved before the step (a name lookup is not part of it).
+    let offset = nalgebra::Vector3::new(0.02, -0.03, 0.05);
+    let frames: Vec<FrameRef<N>> = links.iter().map(|l| model.frame(l).unwrap()).collect();
     let states = states(model);
-    let mut counts: Vec<(&'static str, u64)> = Vec::with_capacity(64);
+    let mut counts: Vec<(&'static str, u64)> =
+        Vec::with_capacity(states.len() * (20 + 2 * frames.len()));
     let mut statuses = Vec::with_capacity(states.len());
     for (q, qd, tau) in &states {
         // Each measurement holds no allocation of its own: the names are `'static`, the
@@ -100,6 +104,17 @@ fn check_no_alloc<const N: usize>(label: &str, model: &Model<N>) {
         run("jacobian_time_variation", &mut |d| {
             jacobian_time_variation(model, d)
         });
+        for frame in &frames {
+            run("point_kinematics", &mut |d| {
+                black_box(point_kinematics(model, d, frame, &offset));
+            });
+            run("point_position, velocity, jacobian, jdot_qd", &mut |d| {
+                black_box(point_position(model, d, frame, &offset));
+                black_box(point_velocity(model, d, frame, &offset));
+                black_box(point_jacobian(model, d, frame, &offset));
+                black_box(point_jacobian_dot_qd(model, d, frame, &offset));
+            });
+        }
         run("mass_matrix", &mut |d| mass_matrix(model, d));
         run("cholesky_factor", &mut |d| {
             black_box(cholesky_factor(d));
@@ -150,10 +165,22 @@ fn check_no_alloc<const N: usize>(label: &str, model: &Model<N>) {
 
 #[test]
 fn panda6_algorithms_do_not_allocate() {
-    check_no_alloc("panda6", &panda::panda6().unwrap());
+    check_no_alloc("panda6", &panda::panda6().unwrap(), PANDA_LINKS);
 }
 
 #[test]
 fn panda7_algorithms_do_not_allocate() {
-    check_no_alloc("panda7", &panda::panda7().unwrap());
+    check_no_alloc("panda7", &panda::panda7().unwrap(), PANDA_LINKS);
 }
+
+#[test]
+fn fr3_algorithms_do_not_allocate() {
+    check_no_alloc(
+        "fr3",
+        &fr3::fr3().unwrap(),
+        &["base", "link4", "link7", "hand_tcp"],
+    );
+}
+
+/// The base, the elbow, a link of a locked joint in panda6, a link merged by a fixed joint.
+const PANDA_LINKS: &[&str] = &["panda_link0", "panda_link4", "panda_link7", "panda_hand"];

@@ -6,10 +6,13 @@
 //! Tolerance: both sides compute in f64 by different recursions (Pinocchio in local joint frames,
 //! ours in the base frame), so the difference is round-off, a few hundred ulps of the largest
 //! term. We compare `|ours − pinocchio| ≤ TOL · max(1, max|pinocchio|)` per quantity with
-//! `TOL = 1e-10`; `q̈` is a linear solve with `M`, whose round-off is amplified by cond(M)
+//! `TOL = 1e-10`; points on links (`provenance.points`: position, Jacobian, `J̇ q̇` of a point at
+//! an offset in a link frame) are compared the same way, their values being as large as the tool's
+//! (at most a few m/s² for `J̇ q̇` at the velocity limits) and computed by the same kind of sums;
+//! `q̈` is a linear solve with `M`, whose round-off is amplified by cond(M)
 //! (up to ~1e3 on these arms), so it is compared at `TOL · cond(M)`.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector3};
 use safeteach_dynamics::*;
 use serde_json::Value;
 use std::path::Path;
@@ -141,6 +144,19 @@ fn compare<const N: usize>(model: &Model<N>, file: &str) {
     assert_eq!(prov["dof"].as_u64().unwrap() as usize, N);
     let names: Vec<String> = serde_json::from_value(prov["joint_names"].clone()).unwrap();
     assert_eq!(names, model.joint_names());
+    let points: Vec<(FrameRef<N>, Vector3<f64>, String)> = prov["points"]
+        .as_array()
+        .map(|ps| {
+            ps.iter()
+                .map(|p| {
+                    let link = p["link"].as_str().unwrap();
+                    let offset: [f64; 3] = serde_json::from_value(p["offset"].clone()).unwrap();
+                    let frame = model.frame(link).unwrap();
+                    (frame, Vector3::from(offset), link.to_string())
+                })
+                .collect()
+        })
+        .unwrap_or_default();
     let states = doc["states"].as_array().unwrap();
     assert!(states.len() >= 50, "{file}: only {} states", states.len());
     let mut d = Data::new(model);
@@ -198,6 +214,30 @@ fn compare<const N: usize>(model: &Model<N>, file: &str) {
             TOL,
             &ctx,
         );
+        let expected = s["points"].as_array().map_or(&[][..], |v| v.as_slice());
+        assert_eq!(expected.len(), points.len(), "{ctx}: one entry per point");
+        for ((frame, offset, link), e) in points.iter().zip(expected) {
+            let k = point_kinematics(model, &d, frame, offset);
+            let ctx = format!("{ctx}, point on {link}");
+            let position = vecv(&e["position"]);
+            worst.check(
+                "point position",
+                k.position.as_slice(),
+                position.as_slice(),
+                TOL,
+                &ctx,
+            );
+            let jac = sl(&mat(&e["jacobian"]));
+            worst.check("point jacobian", k.jacobian.as_slice(), &jac, TOL, &ctx);
+            let jdot_qd = vecv(&e["jdot_qd"]);
+            worst.check(
+                "point jdot_qd",
+                k.jdot_qd.as_slice(),
+                jdot_qd.as_slice(),
+                TOL,
+                &ctx,
+            );
+        }
         let m_eig = DMatrix::from_fn(N, N, |r, c| d.mass[(r, c)]).symmetric_eigenvalues();
         let cond = m_eig.max() / m_eig.min();
         let qdd = forward_dynamics(model, &mut d, &q, &qd, &tau).unwrap();
@@ -210,7 +250,7 @@ fn compare<const N: usize>(model: &Model<N>, file: &str) {
         );
     }
     for (n, e) in &worst.0 {
-        println!("{file}: {n:12} max relative error {e:.2e}");
+        println!("{file}: {n:14} max relative error {e:.2e}");
     }
 }
 
@@ -222,6 +262,11 @@ fn panda7_matches_pinocchio() {
 #[test]
 fn panda6_matches_pinocchio() {
     compare(&panda::panda6().unwrap(), "panda6.json");
+}
+
+#[test]
+fn fr3_matches_pinocchio() {
+    compare(&fr3::fr3().unwrap(), "fr3.json");
 }
 
 #[test]
