@@ -1,14 +1,14 @@
 //! `safeteach dynamics`: every rigid-body term of a robot at one state, printed as one JSON
 //! object (SI units; matrices as row-major arrays of rows).
 //!
-//! The robot is a built-in Panda or any URDF; its number of degrees of freedom is known only at
+//! The robot is a built-in Panda or FR3, or any URDF; its number of degrees of freedom is known only at
 //! run time (after `--lock`), while [`Model`] has it as a const generic, so [`run`] dispatches on
 //! it to [`compute`] for N in 1..=7.
 
 use anyhow::{anyhow, bail, Context, Result};
 use nalgebra::SMatrix;
 use safeteach_dynamics::{
-    panda, Chain, Data, DynamicsError, InertiaPolicy, JointVec, LoadOptions, Model,
+    fr3, panda, Chain, Data, DynamicsError, InertiaPolicy, JointVec, LoadOptions, Model,
     OperationalSpaceStatus,
 };
 use serde::Serialize;
@@ -29,10 +29,12 @@ const MAX_DOF: usize = 7;
                   safeteach dynamics --robot models/ur5/ur5.urdf --tool tool0 --q=0,-1.57,1.57,0,0,0 --qd 0.1,0,0,0,0,0"
 )]
 pub struct Args {
-    /// `panda6` (the paper's arm: panda_joint7 locked at −π/2), `panda7`, or a URDF file.
-    #[arg(long, value_name = "panda6|panda7|PATH.urdf")]
+    /// `panda6` (the paper's arm: panda_joint7 locked at −π/2), `panda7`, `fr3` (the FR3 with the
+    /// Franka Hand), or a URDF file.
+    #[arg(long, value_name = "panda6|panda7|fr3|PATH.urdf")]
     robot: String,
-    /// Tool-frame link [default for panda6/panda7: panda_hand_tcp; required for a URDF file].
+    /// Tool-frame link [default for panda6/panda7: panda_hand_tcp, for fr3: hand_tcp; required
+    /// for a URDF file].
     #[arg(long, value_name = "FRAME")]
     tool: Option<String>,
     /// Base link [default: the root link of the URDF].
@@ -42,7 +44,7 @@ pub struct Args {
     #[arg(long = "lock", value_name = "JOINT=VALUE", allow_hyphen_values = true)]
     lock: Vec<String>,
     /// How link inertias are checked [default: base-parameters for panda6/panda7, physical for
-    /// a URDF file].
+    /// fr3 and a URDF file].
     #[arg(long, value_enum, value_name = "POLICY")]
     inertia: Option<Inertia>,
     /// Joint positions (rad), comma-separated, one per degree of freedom.
@@ -121,9 +123,10 @@ fn joint_list(chain: &Chain) -> String {
 
 /// The error of loading `--robot`, with a hint for inertia errors under `--inertia physical`.
 fn load_error(args: &Args, e: DynamicsError) -> anyhow::Error {
-    let physical = match args.inertia {
-        Some(i) => i == Inertia::Physical,
-        None => !matches!(args.robot.as_str(), "panda6" | "panda7"),
+    let physical = match (args.inertia, builtin(&args.robot)) {
+        (Some(i), _) => i == Inertia::Physical,
+        (None, Some((_, _, options))) => options.inertia_policy == InertiaPolicy::Physical,
+        (None, None) => true,
     };
     let hint = if physical && matches!(e, DynamicsError::BadInertia { .. }) {
         " with --inertia physical (use --inertia base-parameters for identified base-parameter \
@@ -134,11 +137,22 @@ fn load_error(args: &Args, e: DynamicsError) -> anyhow::Error {
     anyhow::Error::new(e).context(format!("cannot load robot {}{hint}", args.robot))
 }
 
+/// A built-in robot's URDF text, its path in the repository and its load options.
+fn builtin(robot: &str) -> Option<(&'static str, &'static str, LoadOptions)> {
+    match robot {
+        "panda6" | "panda7" => Some((
+            panda::PANDA_URDF,
+            "models/panda/panda.urdf",
+            panda::load_options(),
+        )),
+        "fr3" => Some((fr3::FR3_URDF, "models/fr3/fr3.urdf", fr3::load_options())),
+        _ => None,
+    }
+}
+
 /// Loads the chain named by `--robot`, `--tool`, `--base`, `--inertia` and applies `--lock`.
 fn load_chain(args: &Args, locks: &[(String, f64)]) -> Result<Chain> {
-    let builtin = matches!(args.robot.as_str(), "panda6" | "panda7");
-    let mut chain = if builtin {
-        let mut options = panda::load_options();
+    let mut chain = if let Some((urdf, source, mut options)) = builtin(&args.robot) {
         if let Some(tool) = &args.tool {
             options.tool_frame = tool.clone();
         }
@@ -147,8 +161,7 @@ fn load_chain(args: &Args, locks: &[(String, f64)]) -> Result<Chain> {
             options.inertia_policy = i.into();
         }
         let mut chain =
-            Chain::from_urdf_str(panda::PANDA_URDF, "models/panda/panda.urdf", &options)
-                .map_err(|e| load_error(args, e))?;
+            Chain::from_urdf_str(urdf, source, &options).map_err(|e| load_error(args, e))?;
         if args.robot == "panda6" {
             if !chain.joints.iter().any(|j| j.name == panda::LOCKED_JOINT) {
                 bail!(
@@ -168,7 +181,7 @@ fn load_chain(args: &Args, locks: &[(String, f64)]) -> Result<Chain> {
         let path = Path::new(&args.robot);
         if !path.is_file() {
             bail!(
-                "--robot `{}` is neither a built-in robot (panda6, panda7) nor an existing URDF file",
+                "--robot `{}` is neither a built-in robot (panda6, panda7, fr3) nor an existing URDF file",
                 args.robot
             );
         }

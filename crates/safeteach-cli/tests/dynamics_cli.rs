@@ -2,7 +2,7 @@
 //! called directly) and its errors (non-zero exit, a message naming the problem, no panic).
 
 use nalgebra::SMatrix;
-use safeteach_dynamics::{compute_all_terms, forward_dynamics, panda, Data, JointVec, Model};
+use safeteach_dynamics::{compute_all_terms, forward_dynamics, fr3, panda, Data, JointVec, Model};
 use serde_json::Value;
 use std::path::Path;
 use std::process::Output;
@@ -226,6 +226,14 @@ fn values_equal_the_library_called_directly() {
     check(
         &panda::panda7().unwrap(),
         "panda7",
+        Q7,
+        "0.1,-0.2,0.3,-0.4,0.5,-0.6,0.7",
+        "1,-2,3,-4,0.5,-0.6,0.7",
+    );
+    // The FR3: joint 6 of Q7 (1.571) is inside its range 0.54–4.52 rad.
+    check(
+        &fr3::fr3().unwrap(),
+        "fr3",
         Q7,
         "0.1,-0.2,0.3,-0.4,0.5,-0.6,0.7",
         "1,-2,3,-4,0.5,-0.6,0.7",
