@@ -1,4 +1,4 @@
-"""Protected spheres for the Panda from its collision meshes: scenarios/protect_panda.toml.
+"""Protected spheres for the Panda from its collision meshes: scenarios/protect/panda.toml.
 
 How to rerun (from the repository root; `.venv` is git-ignored):
 

@@ -274,3 +274,26 @@ fn locked_links_ride_on_the_parent_body() {
         }
     }
 }
+
+/// The recommended protected spheres name links that the built-in models resolve.
+#[test]
+fn the_recommended_spheres_name_links_of_the_models() {
+    let (p7, p6, f3) = models();
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/protect/");
+    let links = |file: &str| -> Vec<String> {
+        let text = std::fs::read_to_string(format!("{root}{file}")).unwrap();
+        text.lines()
+            .filter_map(|l| l.strip_prefix("link = \""))
+            .map(|l| l.trim_end_matches('"').to_string())
+            .collect()
+    };
+    let (panda, fr3) = (links("panda.toml"), links("fr3.toml"));
+    assert_eq!((panda.len(), fr3.len()), (5, 5));
+    for l in &panda {
+        p7.frame(l).unwrap();
+        p6.frame(l).unwrap();
+    }
+    for l in &fr3 {
+        f3.frame(l).unwrap();
+    }
+}
