@@ -35,13 +35,14 @@ use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
 use crate::pose_error::pose_error;
 use crate::qp::{Prioritized, QpSolution, QpStatus, QpWorkspace};
+use crate::settings::ProtectedSphere;
 use crate::settings::{DynamicsForm, Obstacle, Settings};
 use crate::status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 use crate::step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};
 use crate::tank::{correction_power, dissipated_power, stiffness_power, Tank, TankUpdate};
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::{ControllerError, MAX_JOINTS};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{SMatrix, UnitQuaternion, Vector3};
 use safeteach_dynamics::algorithm::cholesky::{back_substitute, forward_substitute};
 use safeteach_dynamics::algorithm::operational_space::ILL_CONDITIONED;
 use safeteach_dynamics::{
@@ -49,6 +50,7 @@ use safeteach_dynamics::{
     forward_kinematics_velocity, gravity, Data, JointMat, JointVec, Mat6, Model,
     OperationalSpaceStatus, Vec6,
 };
+use safeteach_dynamics::{point_kinematics, FrameRef};
 
 /// Most obstacles one controller handles (the record has a slot for each).
 pub const MAX_OBSTACLES: usize = 8;
@@ -57,8 +59,13 @@ pub const MAX_OBSTACLES: usize = 8;
 pub const MAX_JOINT_POSITION: f64 = 100.0;
 /// Beyond this multiple of a joint's velocity limit the joint state is not a physical arm's.
 pub const MAX_SPEED_FACTOR: f64 = 100.0;
-/// Row capacity of the QP: two torque rows and two joint-limit rows per joint, and the obstacles.
-pub const QP_CAPACITY: usize = 4 * MAX_JOINTS + MAX_OBSTACLES;
+/// Most protected spheres on the arm besides the tool point ([`Controller::protect`]).
+pub const MAX_PROTECTED: usize = 8;
+/// Most barrier rows: one per (obstacle, protected point) pair, the tool included.
+pub const MAX_BARRIER_ROWS: usize = 32;
+/// Row capacity of the QP: two torque rows and two joint-limit rows per joint, and the barrier
+/// rows.
+pub const QP_CAPACITY: usize = 4 * MAX_JOINTS + MAX_BARRIER_ROWS;
 
 /// The torque-rate and effort limits are applied shrunk by this relative amount, so that the
 /// command as measured afterwards (`|Δτ|/dt` from two rounded torques, `|τ| = |τ_ng + G|`) stays
@@ -173,6 +180,15 @@ impl StepState {
     }
 }
 
+/// A protected sphere resolved on the model: the frame that carries it, its centre in that
+/// frame and its radius.
+#[derive(Clone, Copy, Debug)]
+struct Protected<const N: usize> {
+    frame: FrameRef<N>,
+    offset: Vector3<f64>,
+    radius: f64,
+}
+
 /// The joint torque of a step: with gravity compensation (`tau`) and without (`tau_ng`).
 type Torque<const N: usize> = (JointVec<N>, JointVec<N>);
 
@@ -200,15 +216,23 @@ pub struct Controller<const N: usize> {
     /// The limits' projection's rows in `y = L⁻¹Δτ`.
     limit_a: [JointVec<N>; QP_CAPACITY],
     limit_b: [f64; QP_CAPACITY],
-    /// `Δρ` of each obstacle row (the row's coefficient on `−v̇`).
-    obstacle_dr: [Vector3<f64>; MAX_OBSTACLES],
+    /// The protected spheres besides the tool (`Controller::protect`).
+    protected: Vec<Protected<N>>,
+    /// `J_lin` (3 × N) of each protected sphere's centre at the current step.
+    protected_jlin: [SMatrix<f64, 3, N>; MAX_PROTECTED],
+    /// Number of barrier rows of the current step (obstacles × points).
+    n_barrier: usize,
+    /// The coefficient on `−v̇` of each barrier row (`Δρ`, or the shape's normal), and which
+    /// point the row keeps out (0 the tool, `k` protected sphere `k − 1`).
+    obstacle_dr: [Vector3<f64>; MAX_BARRIER_ROWS],
+    row_point: [usize; MAX_BARRIER_ROWS],
     /// The rows in `u` (all six columns), in priority order: hard rows, obstacles, joints.
     rows_a: [Vec6; QP_CAPACITY],
     rows_b: [f64; QP_CAPACITY],
     /// The obstacle rows of the paper's projection (with `u`'s moment fixed at `k^d`'s, its
     /// columns moved into `b`, except in the exact6 form).
-    force_a: [Vec6; MAX_OBSTACLES],
-    force_b: [f64; MAX_OBSTACLES],
+    force_a: [Vec6; MAX_BARRIER_ROWS],
+    force_b: [f64; MAX_BARRIER_ROWS],
     /// Number of hard rows and of all rows of the current step.
     n_hard: usize,
     n_rows: usize,
@@ -311,11 +335,15 @@ impl<const N: usize> Controller<N> {
             qp_limits: QpWorkspace::new(),
             limit_a: [JointVec::<N>::zeros(); QP_CAPACITY],
             limit_b: [0.0; QP_CAPACITY],
-            obstacle_dr: [Vector3::zeros(); MAX_OBSTACLES],
+            protected: Vec::new(),
+            protected_jlin: [SMatrix::zeros(); MAX_PROTECTED],
+            n_barrier: 0,
+            obstacle_dr: [Vector3::zeros(); MAX_BARRIER_ROWS],
+            row_point: [0; MAX_BARRIER_ROWS],
             rows_a: [Vec6::zeros(); QP_CAPACITY],
             rows_b: [0.0; QP_CAPACITY],
-            force_a: [Vec6::zeros(); MAX_OBSTACLES],
-            force_b: [0.0; MAX_OBSTACLES],
+            force_a: [Vec6::zeros(); MAX_BARRIER_ROWS],
+            force_b: [0.0; MAX_BARRIER_ROWS],
             n_hard: 0,
             n_rows: 0,
             k_prime_prev: k,
@@ -328,6 +356,98 @@ impl<const N: usize> Controller<N> {
             state: StepState::new(0.0),
             timing: StepTiming::default(),
         })
+    }
+
+    /// Protects spheres on the arm besides the tool point: every obstacle gets one barrier row
+    /// per sphere, built from the sphere centre's Jacobian and `J̇ q̇` with the same braking
+    /// barrier (25)–(44) as the tool's (its acceleration `J_p q̈ + J̇_p q̇`, `q̈` affine in `u`:
+    /// `docs/math.md`, "Protected spheres on the arm"). Needs the exact forms (the paper's and
+    /// the kinematic form model the tool alone). Refused, naming the sphere and field, for a link
+    /// not on the chain from the base to the tool, a negative or non-finite value, or more than
+    /// [`MAX_PROTECTED`] spheres or [`MAX_BARRIER_ROWS`] rows. May allocate (call it once, after
+    /// [`Controller::new`]).
+    pub fn protect(mut self, spheres: &[ProtectedSphere]) -> Result<Self, ControllerError> {
+        let bad = |index: usize, field: &'static str, value: String, reason: String| {
+            ControllerError::InvalidProtected {
+                index,
+                field,
+                value,
+                reason,
+            }
+        };
+        if spheres.len() > MAX_PROTECTED {
+            return Err(bad(
+                spheres.len() - 1,
+                "link",
+                format!("{} spheres", spheres.len()),
+                format!("at most {MAX_PROTECTED} protected spheres"),
+            ));
+        }
+        let rows = self.obstacles.len() * (1 + spheres.len());
+        if rows > MAX_BARRIER_ROWS {
+            return Err(bad(
+                spheres.len().saturating_sub(1),
+                "link",
+                format!(
+                    "{} obstacles × {} points",
+                    self.obstacles.len(),
+                    1 + spheres.len()
+                ),
+                format!("{rows} barrier rows, at most {MAX_BARRIER_ROWS}"),
+            ));
+        }
+        if !spheres.is_empty()
+            && !matches!(
+                self.settings.form,
+                DynamicsForm::Exact | DynamicsForm::Exact6
+            )
+        {
+            return Err(bad(
+                0,
+                "link",
+                spheres[0].link.clone(),
+                format!(
+                    "protected spheres need the exact forms (exact, exact6); the {} form \
+                     models the tool alone",
+                    self.settings.form.as_str()
+                ),
+            ));
+        }
+        let mut out = Vec::with_capacity(spheres.len());
+        for (i, p) in spheres.iter().enumerate() {
+            let frame = self
+                .model
+                .frame(&p.link)
+                .map_err(|e| bad(i, "link", p.link.clone(), e.to_string()))?;
+            if !p.offset.iter().all(|x| x.is_finite()) {
+                return Err(bad(
+                    i,
+                    "offset",
+                    format!("{:?}", p.offset),
+                    "must be finite (m)".into(),
+                ));
+            }
+            if !(p.radius.is_finite() && p.radius >= 0.0) {
+                return Err(bad(
+                    i,
+                    "radius",
+                    p.radius.to_string(),
+                    "must be finite and ≥ 0 (m)".into(),
+                ));
+            }
+            out.push(Protected {
+                frame,
+                offset: Vector3::from(p.offset),
+                radius: p.radius,
+            });
+        }
+        self.protected = out;
+        Ok(self)
+    }
+
+    /// Number of points kept out of the obstacles: the tool and the protected spheres.
+    pub fn protected_points(&self) -> usize {
+        1 + self.protected.len()
     }
 
     /// The model.
@@ -665,37 +785,99 @@ impl<const N: usize> Controller<N> {
             }
         }
         self.n_hard = n;
-        // 2. Obstacle rows.
-        let rec = &mut st.rec;
-        rec.obstacles = self.obstacles.len();
-        for (i, o) in self.obstacles.iter().enumerate() {
-            // The barrier in the obstacle's frame: the tool's velocity relative to it (a
-            // static obstacle's is 0, and `v − 0 = v` to the bit).
-            let rel = BarrierState {
-                v: bs.v - self.obstacle_velocity[i],
-                ..bs
-            };
-            let mut row = match o {
-                Obstacle::Sphere(sp) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &rel),
-                other => shape_row(other, 0.0, s.a_br, s.gamma, s.z, s.form, &rel),
-            };
-            tighten(&mut row, &bs, &self.torque_error, s.robust_gamma);
-            self.obstacle_dr[i] = row.vdot_coefficient;
-            self.rows_a[n] = row.a;
-            self.rows_b[n] = row.b;
-            n += 1;
-            rec.h[i] = row.h;
-            rec.distance[i] = row.distance;
-            rec.margin[i] = row.margin;
-            rec.a_cbf[i] = row.a;
-            rec.b_cbf[i] = row.b;
-            if row.at_boundary {
-                rec.flags.insert(StepFlag::AtBoundary);
-            }
-            if row.h < 0.0 {
-                rec.flags.insert(StepFlag::Unsafe);
+        // 2. Barrier rows: for each obstacle the tool's row, then one per protected sphere.
+        // A sphere's centre p has v̇_p = J_p q̈ + J̇_p q̇ with q̈ = M⁻¹(Jᵀu + r),
+        // r = τ̂_ext − JᵀF̂_ext − C q̇ + τ_ns: W_p = J_p,lin M⁻¹Jᵀ, c_p = −(J_p,lin M⁻¹ r + (J̇_p q̇)_lin).
+        let np = self.protected.len();
+        let mut point_states = [bs; MAX_PROTECTED];
+        if np > 0 {
+            let l = &self.data.mass_chol;
+            let mut minv_jt: SMatrix<f64, N, 6> = jac.transpose();
+            forward_substitute(l, &mut minv_jt);
+            back_substitute(l, &mut minv_jt);
+            let mut minv_r = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
+            forward_substitute(l, &mut minv_r);
+            back_substitute(l, &mut minv_r);
+            for (k, p) in self.protected.iter().enumerate() {
+                let pk = point_kinematics(&self.model, &self.data, &p.frame, &p.offset);
+                let jlin: SMatrix<f64, 3, N> = pk.jacobian.fixed_rows::<3>(0).into_owned();
+                let mut minv_jlin_t: SMatrix<f64, N, 3> = jlin.transpose();
+                forward_substitute(l, &mut minv_jlin_t);
+                back_substitute(l, &mut minv_jlin_t);
+                self.protected_jlin[k] = jlin;
+                point_states[k] = BarrierState {
+                    rho: pk.position,
+                    v: pk.velocity.fixed_rows::<3>(0).into_owned(),
+                    w: jlin * minv_jt,
+                    c: -(jlin * minv_r + pk.jdot_qd.fixed_rows::<3>(0)),
+                    phi_v: Vector3::zeros(),
+                    kd: st.kd,
+                    lin_per_torque: SMatrix::<f64, 3, MAX_JOINTS>::from_fn(|i, j| {
+                        if j < N {
+                            minv_jlin_t[(j, i)]
+                        } else {
+                            0.0
+                        }
+                    }),
+                };
             }
         }
+        let rec = &mut st.rec;
+        rec.obstacles = self.obstacles.len();
+        let mut r = 0;
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let mut best = f64::INFINITY;
+            for point in 0..=np {
+                // The barrier in the obstacle's frame: the point's velocity relative to it (a
+                // static obstacle's is 0, and `v − 0 = v` to the bit).
+                let own = if point == 0 {
+                    &bs
+                } else {
+                    &point_states[point - 1]
+                };
+                let rel = BarrierState {
+                    v: own.v - self.obstacle_velocity[i],
+                    ..*own
+                };
+                let mut row = match (o, point) {
+                    (Obstacle::Sphere(sp), 0) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &rel),
+                    (other, 0) => shape_row(other, 0.0, s.a_br, s.gamma, s.z, s.form, &rel),
+                    (other, k) => shape_row(
+                        other,
+                        self.protected[k - 1].radius,
+                        s.a_br,
+                        s.gamma,
+                        s.z,
+                        s.form,
+                        &rel,
+                    ),
+                };
+                tighten(&mut row, own, &self.torque_error, s.robust_gamma);
+                self.obstacle_dr[r] = row.vdot_coefficient;
+                self.row_point[r] = point;
+                self.rows_a[n] = row.a;
+                self.rows_b[n] = row.b;
+                n += 1;
+                r += 1;
+                // The record keeps, per obstacle, the row of the point closest to it (in h).
+                if row.h < best {
+                    best = row.h;
+                    rec.h[i] = row.h;
+                    rec.distance[i] = row.distance;
+                    rec.margin[i] = row.margin;
+                    rec.a_cbf[i] = row.a;
+                    rec.b_cbf[i] = row.b;
+                    rec.closest_point[i] = point as u8;
+                }
+                if row.at_boundary {
+                    rec.flags.insert(StepFlag::AtBoundary);
+                }
+                if row.h < 0.0 {
+                    rec.flags.insert(StepFlag::Unsafe);
+                }
+            }
+        }
+        self.n_barrier = r;
         // 3. Joint-limit rows: q̈ = B u + q̈₀, B = M⁻¹Jᵀ, q̈₀ = M⁻¹(τ̂_ext − JᵀF̂_ext − C q̇ + τ_ns).
         // B's linear columns are M⁻¹J_linᵀ = Pᵀ, which the barrier state holds already; only
         // the angular ones are solved for here.
@@ -764,7 +946,9 @@ impl<const N: usize> Controller<N> {
     fn qp(&mut self) -> Result<(), FaultReason> {
         let kd = self.state.kd;
         let (m, nh) = (self.n_rows, self.n_hard);
-        let n_obst = self.obstacles.len();
+        // The barrier rows (obstacles × points), and how many points each obstacle has.
+        let n_obst = self.n_barrier;
+        let points = 1 + self.protected.len();
         let clock = std::time::Instant::now();
         // A: the paper's projection over the obstacle rows [nh, nh + n_obst).
         let obst = nh..nh + n_obst;
@@ -826,7 +1010,10 @@ impl<const N: usize> Controller<N> {
                 } else if exact {
                     // a Δu = −Δρᵀ Δv̇ = −Δρᵀ J_lin L⁻ᵀ y = −(L⁻¹ J_linᵀ Δρ) · y.
                     let dr = self.obstacle_dr[i - nh];
-                    let mut w = self.data.jacobian.fixed_rows::<3>(0).tr_mul(&dr);
+                    let mut w = match self.row_point[i - nh] {
+                        0 => self.data.jacobian.fixed_rows::<3>(0).tr_mul(&dr),
+                        k => self.protected_jlin[k - 1].tr_mul(&dr),
+                    };
                     forward_substitute(&l, &mut w);
                     -w
                 } else {
@@ -857,7 +1044,7 @@ impl<const N: usize> Controller<N> {
                 if i < nh {
                     rec.torque_rows_active += 1;
                 } else if i < nh + n_obst {
-                    rec.row_active[i - nh] = true;
+                    rec.row_active[(i - nh) / points] = true;
                 } else {
                     rec.joint_rows_active += 1;
                 }
@@ -871,7 +1058,7 @@ impl<const N: usize> Controller<N> {
         } else {
             let rec = &mut self.state.rec;
             for &i in sol.active.as_slice() {
-                rec.row_active[i] = true;
+                rec.row_active[i / points] = true;
             }
         }
         self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
@@ -1052,30 +1239,50 @@ impl<const N: usize> Controller<N> {
         self.finish(input, g + damp, damp)
     }
 
-    /// The tool position and, per obstacle, `h` (31), the distance and the margin of the tool
-    /// in `self.data` (forward kinematics with velocity done), with the boundary and unsafe
-    /// flags: the part of stage 4 that a fault record keeps (no rows are built).
+    /// The tool position and, per obstacle, `h` (31), the distance and the margin of the point
+    /// (the tool or a protected sphere) with the smallest `h`, in `self.data` (forward
+    /// kinematics with velocity done), with the boundary and unsafe flags: the part of stage 4
+    /// that a fault record keeps (no rows are built).
     fn record_barriers(&mut self) {
         let a_br = self.settings.a_br;
         let rho = self.data.o_t_ee.translation.vector;
         let v = self.data.tool_velocity.fixed_rows::<3>(0).into_owned();
+        // Each protected sphere's centre and velocity (no Jacobian is needed here, but
+        // `point_kinematics` is the one definition of the point).
+        let mut points = [(rho, v, 0.0); MAX_PROTECTED + 1];
+        for (k, p) in self.protected.iter().enumerate() {
+            let pk = point_kinematics(&self.model, &self.data, &p.frame, &p.offset);
+            points[k + 1] = (
+                pk.position,
+                pk.velocity.fixed_rows::<3>(0).into_owned(),
+                p.radius,
+            );
+        }
+        let np = 1 + self.protected.len();
         let rec = &mut self.state.rec;
         rec.rho = rho;
         rec.obstacles = self.obstacles.len();
         for (i, o) in self.obstacles.iter().enumerate() {
-            let v = v - self.obstacle_velocity[i];
-            let (h, d, s) = match o {
-                Obstacle::Sphere(sp) => barrier_values(sp, a_br, &rho, &v),
-                other => shape_values(other, 0.0, a_br, &rho, &v),
-            };
-            rec.h[i] = h;
-            rec.distance[i] = d;
-            rec.margin[i] = s;
-            if s <= 0.0 {
-                rec.flags.insert(StepFlag::AtBoundary);
-            }
-            if h < 0.0 {
-                rec.flags.insert(StepFlag::Unsafe);
+            let mut best = f64::INFINITY;
+            for (point, (p, pv, radius)) in points.iter().take(np).enumerate() {
+                let v = pv - self.obstacle_velocity[i];
+                let (h, d, s) = match (o, point) {
+                    (Obstacle::Sphere(sp), 0) => barrier_values(sp, a_br, p, &v),
+                    (other, _) => shape_values(other, *radius, a_br, p, &v),
+                };
+                if h < best {
+                    best = h;
+                    rec.h[i] = h;
+                    rec.distance[i] = d;
+                    rec.margin[i] = s;
+                    rec.closest_point[i] = point as u8;
+                }
+                if s <= 0.0 {
+                    rec.flags.insert(StepFlag::AtBoundary);
+                }
+                if h < 0.0 {
+                    rec.flags.insert(StepFlag::Unsafe);
+                }
             }
         }
     }

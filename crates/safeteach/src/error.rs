@@ -34,8 +34,23 @@ pub enum ControllerError {
         /// Capacity.
         max: usize,
     },
-    /// The controller needs a square Jacobian for now.
-    #[error("the controller needs a 6-DoF arm (square Jacobian); this model has {dof} degrees of freedom")]
+    /// A protected sphere is invalid: its link is not on the arm, a value is out of range, or
+    /// there are more rows than the QP holds.
+    #[error("robot.protect[{index}].{field} = {value}: {reason}")]
+    InvalidProtected {
+        /// Index in the list of protected spheres.
+        index: usize,
+        /// Field name.
+        field: &'static str,
+        /// The value, printed.
+        value: String,
+        /// What is required.
+        reason: String,
+    },
+    /// The controller handles six or seven joints.
+    #[error(
+        "the controller needs an arm of 6 or 7 joints; this model has {dof} degrees of freedom"
+    )]
     UnsupportedDof {
         /// Degrees of freedom.
         dof: usize,

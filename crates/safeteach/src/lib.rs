@@ -38,7 +38,8 @@ mod tank;
 mod variation;
 
 pub use controller::{
-    Controller, MAX_JOINT_POSITION, MAX_OBSTACLES, MAX_SPEED_FACTOR, QP_CAPACITY,
+    Controller, MAX_BARRIER_ROWS, MAX_JOINT_POSITION, MAX_OBSTACLES, MAX_PROTECTED,
+    MAX_SPEED_FACTOR, QP_CAPACITY,
 };
 
 /// Most joints a controller handles: the Panda and FR3 with all seven joints
@@ -48,7 +49,7 @@ pub const MAX_JOINTS: usize = 7;
 pub use error::{ControllerError, UnknownName};
 pub use settings::{
     Capsule, Cuboid, DynamicsForm, LimitSettings, NullspaceSettings, Obstacle, PerJoint, Plane,
-    Settings, Sphere, TankSettings, DEFAULT_ROBUST_GAMMA,
+    ProtectedSphere, Settings, Sphere, TankSettings, DEFAULT_ROBUST_GAMMA,
 };
 pub use status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};

@@ -563,6 +563,21 @@ impl Settings {
     }
 }
 
+/// A sphere on the arm that every obstacle must keep clear of (`[[robot.protect]]` of a
+/// scenario): its centre at `offset` (m) in the frame of the URDF link `link`, its radius
+/// `radius` (m). The tool point (radius 0) is always protected; these add rows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProtectedSphere {
+    /// URDF link carrying the sphere (on the chain from the base to the tool).
+    pub link: String,
+    /// Centre in the link's frame (m).
+    #[serde(default)]
+    pub offset: [f64; 3],
+    /// Radius (m, ≥ 0).
+    pub radius: f64,
+}
+
 /// A spherical forbidden region (the paper's obstacle): the tool centre must stay at least
 /// `safety_distance` `D_s = r_rb + r_o` (25) from `center`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -92,6 +92,9 @@ pub struct StepRecord {
     pub b_cbf: [f64; MAX_OBSTACLES],
     /// Whether each row is active at the QP solution.
     pub row_active: [bool; MAX_OBSTACLES],
+    /// Which point `h`, `distance`, `margin`, `a_cbf`, `b_cbf` of each obstacle belong to: the
+    /// point closest to it in `h` (0 the tool, `k` the `k`-th protected sphere).
+    pub closest_point: [u8; MAX_OBSTACLES],
     /// QP outcome.
     pub qp: QpRecord,
     /// Tank energy `T` after the step (J).
@@ -178,6 +181,7 @@ impl StepRecord {
             a_cbf: [z; MAX_OBSTACLES],
             b_cbf: [0.0; MAX_OBSTACLES],
             row_active: [false; MAX_OBSTACLES],
+            closest_point: [0; MAX_OBSTACLES],
             qp: QpRecord {
                 status: QpStatus::Solved,
                 rows: 0,

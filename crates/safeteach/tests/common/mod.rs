@@ -211,3 +211,44 @@ pub fn all_limits_case() -> (Controller<6>, StepInput<6>, StepInput<6>) {
     ctrl.step(&steady);
     (ctrl, steady, jump)
 }
+
+/// The Panda with all seven joints and the reflected rotor inertia of its joints, 0.1 kg m²
+/// each (MuJoCo Menagerie's Panda carries the same armature). Without it the URDF's links
+/// alone give joint 7 0.003 kg m², and the paper's rotational damping 2√10 N m s/rad acting
+/// on it through the tool's z axis exceeds the 1 ms explicit-damping bound `D dt < 2 I`: the
+/// arm at rest oscillates with a period of two steps (`docs/math.md`, "Seven joints").
+pub fn model7() -> Model<7> {
+    static MODEL: std::sync::OnceLock<Model<7>> = std::sync::OnceLock::new();
+    MODEL
+        .get_or_init(|| {
+            panda::panda7()
+                .expect("panda7")
+                .with_armature(JointVec::<7>::repeat(0.1))
+                .expect("armature")
+        })
+        .clone()
+}
+
+/// The paper's start pose with joint 7 at the angle the 6-DoF model locks it at (−π/2): the
+/// tool starts where the paper's does.
+pub fn q0_7() -> JointVec<7> {
+    let q = q0();
+    JointVec::<7>::from_fn(|i, _| {
+        if i < 6 {
+            q[i]
+        } else {
+            -std::f64::consts::FRAC_PI_2
+        }
+    })
+}
+
+/// A reference that holds the tool pose of `q`.
+pub fn hold<const N: usize>(m: &Model<N>, q: &JointVec<N>) -> Reference {
+    let mut d = Data::new(m);
+    forward_kinematics(m, &mut d, q);
+    Reference {
+        position: d.o_t_ee.translation.vector,
+        orientation: nalgebra::UnitQuaternion::from_rotation_matrix(&d.o_t_ee.rotation),
+        twist: Vec6::zeros(),
+    }
+}
