@@ -95,6 +95,23 @@ pub fn figure_data(sim: &Simulation) -> FigureData {
             .map(|j| s.iter().map(|x| x.tau_nominal[j]).collect())
             .collect(),
         active_intervals: active_intervals(s, sim.settings.dt),
+        clearance: if sim.bodies.len() > 1 {
+            (0..sim.bodies.len())
+                .flat_map(|b| (0..m).map(move |i| (b, i)))
+                .map(|(b, i)| crate::figures::PairClearance {
+                    label: sim.bodies[b].clone(),
+                    body: b,
+                    obstacle: i,
+                    margin_m: sim
+                        .guided_tool
+                        .iter()
+                        .map(|t| t.body_margin[b][i])
+                        .collect(),
+                })
+                .collect()
+        } else {
+            Vec::new()
+        },
     }
 }
 

@@ -334,12 +334,22 @@ fn headline_table(h: &mut String, s: &Summary) {
 }
 
 fn obstacle_table(h: &mut String, s: &Summary) {
-    h.push_str("<table class=\"obstacles\">\n<thead><tr><th>obstacle</th><th>centre ρ<sub>o</sub> (m)</th><th>D<sub>s</sub> or radius (mm)</th><th>closest approach (mm)</th><th>at t (s)</th></tr></thead>\n<tbody>\n");
+    let bodies = s.obstacles.iter().any(|o| !o.per_body.is_empty());
+    let by = if bodies { "<th>by</th>" } else { "" };
+    let _ = writeln!(
+        h,
+        "<table class=\"obstacles\">\n<thead><tr><th>obstacle</th><th>centre ρ<sub>o</sub> (m)</th><th>D<sub>s</sub> or radius (mm)</th><th>closest approach (mm)</th><th>at t (s)</th>{by}</tr></thead>\n<tbody>"
+    );
     for (i, o) in s.obstacles.iter().enumerate() {
         let c = o.center_m;
+        let who = match (&o.closest.min_margin_body, bodies) {
+            (Some(b), true) => format!("<td>{}</td>", esc(b)),
+            (None, true) => "<td></td>".into(),
+            _ => String::new(),
+        };
         let _ = writeln!(
             h,
-            "<tr><td>{i} ({})</td><td class=\"num\">({:.3}, {:.3}, {:.3})</td><td class=\"num\">{:.1}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>",
+            "<tr><td>{i} ({})</td><td class=\"num\">({:.3}, {:.3}, {:.3})</td><td class=\"num\">{:.1}</td><td class=\"num\">{}</td><td class=\"num\">{}</td>{who}</tr>",
             o.shape.as_str(),
             c[0],
             c[1],
@@ -348,6 +358,29 @@ fn obstacle_table(h: &mut String, s: &Summary) {
             signed(o.closest.min_margin_m, 1e3, 2),
             fixed(o.closest.min_margin_time_s, 1.0, 3)
         );
+    }
+    h.push_str("</tbody>\n</table>\n");
+    if !bodies {
+        return;
+    }
+    // Each body's closest approach to each obstacle (mm): rows the bodies, columns the obstacles.
+    let names: Vec<&str> = s.obstacles[0]
+        .per_body
+        .iter()
+        .map(|b| b.body.as_str())
+        .collect();
+    h.push_str("<table class=\"bodies\">\n<thead><tr><th>closest approach (mm)</th>");
+    for (i, o) in s.obstacles.iter().enumerate() {
+        let _ = write!(h, "<th>obstacle {i} ({})</th>", o.shape.as_str());
+    }
+    h.push_str("</tr></thead>\n<tbody>\n");
+    for (b, name) in names.iter().enumerate() {
+        let _ = write!(h, "<tr><td>{}</td>", esc(name));
+        for o in &s.obstacles {
+            let m = o.per_body.get(b).and_then(|x| x.closest.min_margin_m);
+            let _ = write!(h, "<td class=\"num\">{}</td>", signed(m, 1e3, 2));
+        }
+        h.push_str("</tr>\n");
     }
     h.push_str("</tbody>\n</table>\n");
 }
@@ -472,6 +505,11 @@ fn caption(stem: &str) -> String {
         "fig5_torques" => "<b>Fig. 5.</b> Temporal variation of the input torques τ<sup>j</sup> \
             (solid), compared to the unmodified (i.e., without SCBF-based compliance variation) input \
             torques τ<sub>un</sub><sup>j</sup> (dashed) for each joint j, throughout the experiment."
+            .to_string(),
+        "clearance" => "<b>Clearance.</b> The signed distance of every protected body's surface \
+            (the tool is a point) to every obstacle over time, recomputed from the plant's joint \
+            state; 0 is contact. Colours: obstacles; solid and dashed lines alternate over the \
+            bodies. Shaded: a safety constraint of the QP was active."
             .to_string(),
         other => esc(other),
     }

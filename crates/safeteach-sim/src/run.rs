@@ -107,7 +107,12 @@ fn run_arm<const N: usize>(
     } else {
         Vec::new()
     };
-    let mut ctrl = Controller::new(arm.model.clone(), settings, &obstacles)?;
+    let protect: &[safeteach::ProtectedSphere] = if opt.with_filter {
+        &sc.file.robot.protect
+    } else {
+        &[]
+    };
+    let mut ctrl = Controller::new(arm.model.clone(), settings, &obstacles)?.protect(protect)?;
     let mut plant = Plant::new(arm.plant_model.clone(), arm.q0, sc.file.plant.substeps);
     plant.friction = arm.friction;
     let mut sensor =

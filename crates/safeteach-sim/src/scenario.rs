@@ -7,7 +7,9 @@ use crate::sensors::{SensorSettings, MAX_DELAY};
 use crate::trajectory::{Trajectory, Waypoint};
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach::barrier::shape::signed_distance;
-use safeteach::{Capsule, ControllerError, Cuboid, Obstacle, Plane, Settings, Sphere};
+use safeteach::{
+    Capsule, ControllerError, Cuboid, Obstacle, Plane, ProtectedSphere, Settings, Sphere,
+};
 use safeteach_dynamics::{
     forward_kinematics, panda, Body, Chain, Data, InertiaPolicy, JointVec, LoadOptions, Model,
 };
@@ -71,6 +73,11 @@ pub struct RobotSpec {
     /// Default 0 (the URDF's links only).
     #[serde(skip_serializing_if = "is_zero_list")]
     pub armature: Vec<f64>,
+    /// `[[robot.protect]]`: spheres on the arm's links that every obstacle must keep clear of,
+    /// besides the tool point (which is always protected). Default: none (the tool alone, as in
+    /// the paper). A recommended set for the Panda and the FR3: `scenarios/protect/`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub protect: Vec<ProtectedSphere>,
 }
 
 fn is_zero_list(v: &[f64]) -> bool {
@@ -87,6 +94,7 @@ impl Default for RobotSpec {
             inertia: "physical".into(),
             q0: vec![0.0, -PI / 4.0, 0.0, -3.0 * PI / 4.0, 0.0, PI / 2.0],
             armature: vec![0.0],
+            protect: Vec::new(),
         }
     }
 }
@@ -443,6 +451,9 @@ pub struct Scenario {
     pub trajectory: Trajectory,
     /// Operator.
     pub operator: Operator,
+    /// The names of the points kept out of the obstacles: `tool`, then each protected sphere's
+    /// (its `name`, or its link's with `#k` where a link carries several).
+    pub bodies: Vec<String>,
 }
 
 fn finite(file: &str, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
@@ -761,14 +772,14 @@ impl Scenario {
             .map_err(|e| inv("controller", e.to_string()))?;
         // Robot.
         let chain = load_chain(&file.robot, &src, base)?;
-        let (arm, start_position, start_orientation) = match chain.dof() {
+        let (arm, start_position, start_orientation, sphere_starts) = match chain.dof() {
             6 => {
-                let (a, p, r) = arm_parts::<6>(&chain, &file, &src)?;
-                (Arm::Six(a), p, r)
+                let (a, p, r, c) = arm_parts::<6>(&chain, &file, &src)?;
+                (Arm::Six(a), p, r, c)
             }
             7 => {
-                let (a, p, r) = arm_parts::<7>(&chain, &file, &src)?;
-                (Arm::Seven(a), p, r)
+                let (a, p, r, c) = arm_parts::<7>(&chain, &file, &src)?;
+                (Arm::Seven(a), p, r, c)
             }
             n => {
                 return Err(inv(
@@ -813,6 +824,24 @@ impl Scenario {
                     Obstacle::Plane(_) => "point",
                 };
                 return Err(inv(&format!("obstacles[{i}].{field}"), format!("the obstacle contains the start pose ({what}); set allow_unsafe_start = true to test recovery")));
+            }
+            for (k, c) in sphere_starts.iter().enumerate() {
+                let ps = &file.robot.protect[k];
+                let gap = signed_distance(&ob, c).phi - ps.radius;
+                if gap <= 0.0 && !file.allow_unsafe_start {
+                    return Err(inv(
+                        &format!("robot.protect[{k}]"),
+                        format!(
+                            "the sphere on {} (radius {} m) starts inside obstacles[{i}] (a {}; \
+                             {:.4} m deep); move the obstacle, or set allow_unsafe_start = true \
+                             to test recovery",
+                            ps.link,
+                            ps.radius,
+                            ob.shape_name(),
+                            -gap
+                        ),
+                    ));
+                }
             }
             obstacles.push(ob);
         }
@@ -996,9 +1025,35 @@ impl Scenario {
             obstacle_velocities,
             trajectory: Trajectory::new(waypoints),
             operator,
+            bodies: body_names(&file.robot.protect),
             file,
         })
     }
+}
+
+/// `tool`, then each protected sphere's name: its `name`, or its link's, with `#k` (k from 1)
+/// where a link carries several unnamed spheres.
+pub fn body_names(protect: &[ProtectedSphere]) -> Vec<String> {
+    let mut out = vec!["tool".to_string()];
+    for (i, p) in protect.iter().enumerate() {
+        if let Some(n) = &p.name {
+            out.push(n.clone());
+            continue;
+        }
+        let same: Vec<usize> = protect
+            .iter()
+            .enumerate()
+            .filter(|(_, q)| q.name.is_none() && q.link == p.link)
+            .map(|(j, _)| j)
+            .collect();
+        if same.len() > 1 {
+            let k = same.iter().position(|j| *j == i).unwrap_or(0) + 1;
+            out.push(format!("{} #{k}", p.link));
+        } else {
+            out.push(p.link.clone());
+        }
+    }
+    out
 }
 
 /// The chain of `[robot]`: the built-in Panda (`panda6` locks joint 7 at −π/2 unless the file
@@ -1070,7 +1125,7 @@ fn arm_parts<const N: usize>(
     chain: &Chain,
     file: &ScenarioFile,
     src: &str,
-) -> Result<(ArmParts<N>, Vector3<f64>, UnitQuaternion<f64>), ScenarioError> {
+) -> Result<ArmResolved<N>, ScenarioError> {
     let inv = |field: &str, reason: String| ScenarioError::Invalid {
         file: src.into(),
         field: field.into(),
@@ -1118,6 +1173,39 @@ fn arm_parts<const N: usize>(
     forward_kinematics(&model, &mut data, &q0);
     let start_position = data.o_t_ee.translation.vector;
     let start_orientation = UnitQuaternion::from_rotation_matrix(&data.o_t_ee.rotation);
+    // Protected spheres: their links on this arm, their values, their centres at q0.
+    if r.protect.len() > safeteach::MAX_PROTECTED {
+        return Err(inv(
+            "robot.protect",
+            format!(
+                "{} spheres, at most {}",
+                r.protect.len(),
+                safeteach::MAX_PROTECTED
+            ),
+        ));
+    }
+    let mut sphere_starts = Vec::new();
+    for (k, ps) in r.protect.iter().enumerate() {
+        let frame = model.frame(&ps.link).map_err(|e| {
+            inv(
+                &format!("robot.protect[{k}].link"),
+                format!(
+                    "{e}; the links of this arm are: {}",
+                    model.link_names().collect::<Vec<_>>().join(", ")
+                ),
+            )
+        })?;
+        finite(src, &format!("robot.protect[{k}].offset"), &ps.offset)?;
+        if !(ps.radius.is_finite() && ps.radius >= 0.0) {
+            return Err(inv(
+                &format!("robot.protect[{k}].radius"),
+                format!("must be finite and ≥ 0 (m), got {}", ps.radius),
+            ));
+        }
+        let pk =
+            safeteach_dynamics::point_kinematics(&model, &data, &frame, &Vector3::from(ps.offset));
+        sphere_starts.push(pk.position);
+    }
     // The plant: friction, mass scale, payload.
     let p = &file.plant;
     let friction = per_joint::<N>(src, "plant.joint_friction", &p.joint_friction)?;
@@ -1164,8 +1252,18 @@ fn arm_parts<const N: usize>(
         },
         start_position,
         start_orientation,
+        sphere_starts,
     ))
 }
+
+/// What [`arm_parts`] resolves: the arm, the tool's start pose and the protected spheres'
+/// centres at the start.
+type ArmResolved<const N: usize> = (
+    ArmParts<N>,
+    Vector3<f64>,
+    UnitQuaternion<f64>,
+    Vec<Vector3<f64>>,
+);
 
 /// A `u64` seed in TOML, whose integers are `i64`: written as an integer up to `i64::MAX` and as
 /// a decimal string above; read from either.

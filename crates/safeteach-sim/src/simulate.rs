@@ -26,6 +26,8 @@ pub struct Simulation {
     pub obstacle_velocities: Vec<Vector3<f64>>,
     /// The controller settings both runs used.
     pub settings: Settings,
+    /// The bodies kept out of the obstacles (`tool`, then the protected spheres' names).
+    pub bodies: Vec<String>,
     /// Wall time of [`simulate`] (both runs in parallel, plus the tool states) (s).
     pub wall_s: f64,
 }
@@ -101,6 +103,7 @@ pub fn simulate(
         obstacles,
         obstacle_velocities: scenario.obstacle_velocities.clone(),
         settings,
+        bodies: scenario.bodies.clone(),
         wall_s: start.elapsed().as_secs_f64(),
     })
 }

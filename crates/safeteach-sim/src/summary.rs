@@ -76,21 +76,39 @@ impl Shape {
 }
 
 /// The smallest margin `‖Δρ‖ − D_s` and when (flattened into its parent's keys).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct MinMargin {
     /// Smallest `‖ρ − ρ_o‖ − D_s` (m).
     pub min_margin_m: Option<f64>,
     /// Time of that step (s).
     pub min_margin_time_s: Option<f64>,
+    /// The body that came closest (`tool`, or a protected sphere's name); absent when the tool
+    /// is the only body.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_margin_body: Option<String>,
 }
 
 impl MinMargin {
-    fn of(a: Option<Approach>) -> Self {
+    /// The margin of `a`, naming its body when the run has more than the tool.
+    fn of(a: Option<Approach>, bodies: &[String]) -> Self {
         MinMargin {
             min_margin_m: a.and_then(|a| finite(a.margin_m)),
             min_margin_time_s: a.and_then(|a| finite(a.time_s)),
+            min_margin_body: a
+                .filter(|_| bodies.len() > 1)
+                .and_then(|a| bodies.get(a.body).cloned()),
         }
     }
+}
+
+/// The closest approach of one body to one obstacle.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BodyClearance {
+    /// The body (`tool`, or a protected sphere's name).
+    pub body: String,
+    /// Its closest approach.
+    #[serde(flatten)]
+    pub closest: MinMargin,
 }
 
 /// One obstacle and the guided run's closest approach to it.
@@ -111,6 +129,9 @@ pub struct ObstacleSummary {
     /// Closest approach of the guided run to this obstacle.
     #[serde(flatten)]
     pub closest: MinMargin,
+    /// Each body's closest approach to it, when the arm has protected spheres.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_body: Vec<BodyClearance>,
 }
 
 /// A run of consecutive constrained steps `[t0, t1]` (s): `t0` the first step's time, `t1` the
@@ -371,6 +392,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         &sim.guided_tool,
         s,
         &sim.obstacles,
+        &scenario.bodies,
         sim.guided.plant_failure,
         expected,
     );
@@ -378,6 +400,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         &sim.unguided_tool,
         &sim.unguided.samples,
         &sim.obstacles,
+        &scenario.bodies,
         sim.unguided.plant_failure,
         expected,
     );
@@ -435,7 +458,23 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
                 center_m,
                 safety_distance_m,
                 geometry: Some(*o),
-                closest: MinMargin::of(truth.closest_per_obstacle.get(i).copied()),
+                closest: MinMargin::of(truth.closest_per_obstacle.get(i).copied(), &truth.bodies),
+                per_body: if truth.bodies.len() > 1 {
+                    truth
+                        .closest_per_pair
+                        .iter()
+                        .filter(|a| a.obstacle == i)
+                        .map(|a| BodyClearance {
+                            body: truth.bodies[a.body].clone(),
+                            closest: MinMargin {
+                                min_margin_body: None,
+                                ..MinMargin::of(Some(*a), &truth.bodies)
+                            },
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                },
             }
         })
         .collect();
@@ -454,7 +493,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         obstacles,
         min_h: truth.min_h.and_then(|b| finite(b.h)),
         min_h_time_s: truth.min_h.and_then(|b| finite(b.time_s)),
-        closest: MinMargin::of(truth.closest),
+        closest: MinMargin::of(truth.closest, &truth.bodies),
         active_intervals: active_intervals(s, dt)
             .into_iter()
             .map(|[a, b]| Interval(a, b))
@@ -487,7 +526,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         wall_s: sim.wall_s,
         plant_failure_time_s: truth.plant_failure.and_then(|p| finite(p.time_s)),
         unguided: TwinSummary {
-            closest: MinMargin::of(twin.closest),
+            closest: MinMargin::of(twin.closest, &twin.bodies),
             min_h: twin.min_h.and_then(|b| finite(b.h)),
             active_time_s: sim
                 .unguided

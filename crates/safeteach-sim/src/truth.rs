@@ -3,14 +3,16 @@
 //!
 //! The controller's record says what the controller *believed*. The truth here is recomputed from
 //! the plant's `(q, q̇)` of every step: forward kinematics of the plant's model gives the tool
-//! position `ρ` and velocity `v`, and from them the distance `‖ρ − ρ_o‖` to every obstacle and the
-//! barrier value `h` (31) ([`barrier_value`]). A step that faulted before evaluating the barrier
+//! position `ρ` and velocity `v`, and the centre of every protected sphere (`[[robot.protect]]`),
+//! and from them the distance `‖ρ − ρ_o‖` to every obstacle and the barrier value `h` (31)
+//! ([`barrier_value`]) of every body (the tool and each sphere). A step that faulted before evaluating the barrier
 //! still counts. For a regular step both agree to rounding (the controller reads the same `q`,
 //! `q̇`; only the plant's inertias may differ from the controller's model, not its kinematics).
 //!
 //! **Safe.** A run is safe ([`RunTruth::safety`]) iff none of [`Unsafe`] happened:
-//! - no step came closer to an obstacle than `D_s − `[`SAFE_TOLERANCE_M`] (`‖Δρ‖ − D_s <
-//!   −1 mm`),
+//! - no body (the tool or a protected sphere) came closer to an obstacle than
+//!   `D_s − `[`SAFE_TOLERANCE_M`] (`‖Δρ‖ − D_s < −1 mm`; for a sphere of radius `r` on the arm,
+//!   its surface: the signed distance of its centre minus `r`),
 //! - every distance and barrier value is finite (a non-finite tool state is not safe),
 //! - every commanded torque is finite,
 //! - no step ended in a fault status (the controller fell back to its safe command, so the safety
@@ -22,8 +24,8 @@ use crate::scenario::Scenario;
 use nalgebra::Vector3;
 use safeteach::barrier::shape::{shape_values, signed_distance};
 use safeteach::barrier::sphere::barrier_value;
-use safeteach::{Obstacle, StepStatus, MAX_OBSTACLES};
-use safeteach_dynamics::{forward_kinematics_velocity, Data};
+use safeteach::{Obstacle, StepStatus, MAX_OBSTACLES, MAX_PROTECTED};
+use safeteach_dynamics::{forward_kinematics_velocity, point_kinematics, Data};
 use std::fmt;
 
 /// Tolerance of the safety verdict: a step closer than `D_s − SAFE_TOLERANCE_M` to an obstacle's
@@ -47,9 +49,19 @@ pub struct ToolState {
     /// (`‖ρ − ρ_o‖ − D_s` for a sphere); negative inside. Entries past the number of obstacles
     /// are 0.
     pub margin: [f64; MAX_OBSTACLES],
-    /// `h` (31) per obstacle (m/s); entries past the number of obstacles are 0.
+    /// `h` (31) per obstacle (m/s), the smallest over the bodies; entries past the number of
+    /// obstacles are 0.
     pub h: [f64; MAX_OBSTACLES],
+    /// Which body `margin` and `distance` belong to (0 the tool, `k` protected sphere `k − 1`):
+    /// the one closest to the obstacle.
+    pub body: [u8; MAX_OBSTACLES],
+    /// The margin of every body to every obstacle, `body_margin[body][obstacle]` (m); `margin`
+    /// is the smallest of each column. Rows past the number of bodies are 0.
+    pub body_margin: [[f64; MAX_OBSTACLES]; MAX_BODIES],
 }
+
+/// Most bodies kept out of the obstacles: the tool and the protected spheres.
+pub const MAX_BODIES: usize = MAX_PROTECTED + 1;
 
 /// The true tool state of every sample of a run of `scenario`: forward kinematics of its plant's
 /// model at the sample's `(q, q̇)`, and to the first [`MAX_OBSTACLES`] obstacles, each where it
@@ -66,6 +78,18 @@ fn tool_states_of<const N: usize>(
 ) -> Vec<ToolState> {
     let a_br = scenario.file.controller.a_br;
     let mut data = Data::new(model);
+    // The protected spheres on the plant's model (same links as the controller's: resolved
+    // when the scenario was loaded).
+    let spheres: Vec<_> = scenario
+        .file
+        .robot
+        .protect
+        .iter()
+        .filter_map(|p| {
+            let f = model.frame(&p.link).ok()?;
+            Some((f, Vector3::from(p.offset), p.radius))
+        })
+        .collect();
     samples
         .iter()
         .map(|s| {
@@ -80,17 +104,37 @@ fn tool_states_of<const N: usize>(
                 distance: [0.0; MAX_OBSTACLES],
                 margin: [0.0; MAX_OBSTACLES],
                 h: [0.0; MAX_OBSTACLES],
+                body: [0; MAX_OBSTACLES],
+                body_margin: [[0.0; MAX_OBSTACLES]; MAX_BODIES],
             };
+            let mut points = [(rho, v, 0.0); MAX_BODIES];
+            for (k, (f, off, r)) in spheres.iter().enumerate() {
+                let pk = point_kinematics(model, &data, f, off);
+                points[k + 1] = (pk.position, pk.velocity.fixed_rows::<3>(0).into_owned(), *r);
+            }
             for i in 0..scenario.obstacles.len().min(MAX_OBSTACLES) {
                 let o = scenario.obstacle_at(i, s.record.time);
-                let v = v - scenario.obstacle_velocities[i];
-                let sd = signed_distance(&o, &rho);
-                st.distance[i] = sd.distance;
-                st.margin[i] = sd.phi;
-                st.h[i] = match &o {
-                    Obstacle::Sphere(sp) => barrier_value(sp, a_br, &rho, &v),
-                    other => shape_values(other, 0.0, a_br, &rho, &v).0,
-                };
+                st.margin[i] = f64::INFINITY;
+                st.h[i] = f64::INFINITY;
+                for (b, (p, pv, r)) in points.iter().take(1 + spheres.len()).enumerate() {
+                    let v = pv - scenario.obstacle_velocities[i];
+                    let sd = signed_distance(&o, p);
+                    let margin = sd.phi - r;
+                    let h = match (&o, b) {
+                        (Obstacle::Sphere(sp), 0) => barrier_value(sp, a_br, p, &v),
+                        (other, _) => shape_values(other, *r, a_br, p, &v).0,
+                    };
+                    st.body_margin[b][i] = margin;
+                    // A NaN is the worst value (it must reach the verdict).
+                    if margin < st.margin[i] || margin.is_nan() {
+                        st.margin[i] = margin;
+                        st.distance[i] = sd.distance;
+                        st.body[i] = b as u8;
+                    }
+                    if h < st.h[i] || h.is_nan() {
+                        st.h[i] = h;
+                    }
+                }
             }
             st
         })
@@ -110,6 +154,8 @@ pub struct Approach {
     pub obstacle: usize,
     /// Its shape's name (`sphere`, `plane`, `capsule`, `box`).
     pub shape: &'static str,
+    /// The body (0 the tool, `k` protected sphere `k − 1`).
+    pub body: usize,
 }
 
 /// "the D_s sphere of obstacle 2" or "obstacle 2 (a box)"; `alone`: the only obstacle.
@@ -160,6 +206,11 @@ pub struct RunTruth {
     pub closest: Option<Approach>,
     /// Smallest margin of each obstacle (empty without steps).
     pub closest_per_obstacle: Vec<Approach>,
+    /// Smallest margin of each (body, obstacle) pair, body-major: `[body * obstacles + i]`
+    /// (empty without steps).
+    pub closest_per_pair: Vec<Approach>,
+    /// The bodies' names (`tool` first; [`Scenario::bodies`]).
+    pub bodies: Vec<String>,
     /// Smallest `h` over steps and obstacles.
     pub min_h: Option<BarrierAt>,
     /// First step (and the first obstacle at it) with margin `< −SAFE_TOLERANCE_M`.
@@ -192,16 +243,19 @@ impl RunTruth {
             &tools,
             &run.samples,
             &scenario.obstacles,
+            &scenario.bodies,
             run.plant_failure,
             expected_steps(scenario),
         )
     }
 
-    /// The ground truth from the tool states of a run (`tools[k]` of `samples[k]`).
+    /// The ground truth from the tool states of a run (`tools[k]` of `samples[k]`), with the
+    /// names of its bodies (`tool` first).
     pub fn from_tools(
         tools: &[ToolState],
         samples: &[Sample],
         obstacles: &[Obstacle],
+        bodies: &[String],
         plant_failure: Option<usize>,
         expected_steps: usize,
     ) -> RunTruth {
@@ -216,6 +270,8 @@ impl RunTruth {
             obstacles: m,
             closest: None,
             closest_per_obstacle: Vec::new(),
+            closest_per_pair: Vec::new(),
+            bodies: bodies.to_vec(),
             min_h: None,
             first_intrusion: None,
             first_non_finite_state: None,
@@ -224,6 +280,8 @@ impl RunTruth {
             plant_failure: plant_failure.map(at),
         };
         let mut per: Vec<Option<Approach>> = vec![None; m];
+        let nb = bodies.len().clamp(1, MAX_BODIES);
+        let mut pairs: Vec<Option<Approach>> = vec![None; nb * m];
         for (k, (t, s)) in tools.iter().zip(samples).enumerate() {
             let time_s = s.record.time;
             for (i, best) in per.iter_mut().enumerate() {
@@ -233,7 +291,23 @@ impl RunTruth {
                     time_s,
                     obstacle: i,
                     shape: obstacles[i].shape_name(),
+                    body: t.body[i] as usize,
                 };
+                for b in 0..nb {
+                    let pa = Approach {
+                        margin_m: if nb == 1 {
+                            t.margin[i]
+                        } else {
+                            t.body_margin[b][i]
+                        },
+                        body: b,
+                        ..a
+                    };
+                    let slot = &mut pairs[b * m + i];
+                    if worse(pa.margin_m, slot.map(|c| c.margin_m)) {
+                        *slot = Some(pa);
+                    }
+                }
                 if worse(a.margin_m, truth.closest.map(|c| c.margin_m)) {
                     truth.closest = Some(a);
                 }
@@ -259,6 +333,7 @@ impl RunTruth {
             }
         }
         truth.closest_per_obstacle = per.into_iter().flatten().collect();
+        truth.closest_per_pair = pairs.into_iter().flatten().collect();
         truth.first_non_finite_command = samples
             .iter()
             .position(|s| !s.tau.iter().all(|x| x.is_finite()))
@@ -299,6 +374,7 @@ impl RunTruth {
             closest: self.closest,
             obstacles: self.obstacles,
             steps: self.steps,
+            bodies: self.bodies.clone(),
         }
     }
 }
@@ -333,14 +409,13 @@ pub enum Unsafe {
 impl fmt::Display for Unsafe {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Unsafe::Intrusion(a) => write!(
-                f,
-                "at t = {:.3} s the tool was {:.2} mm inside {} (tolerance {} mm)",
-                a.time_s,
-                -a.margin_m * 1e3,
-                region_name(a.shape, a.obstacle, false),
-                SAFE_TOLERANCE_M * 1e3
-            ),
+            Unsafe::Intrusion(a) => {
+                let who = match a.body {
+                    0 => "the tool".to_string(),
+                    k => format!("protected sphere {}", k - 1),
+                };
+                intrusion(f, a, &who)
+            }
             Unsafe::NonFiniteState(s) => write!(
                 f,
                 "non-finite tool distance or barrier value at t = {:.3} s",
@@ -367,6 +442,36 @@ impl fmt::Display for Unsafe {
     }
 }
 
+/// "at t = … s WHO was … mm inside …".
+fn intrusion(f: &mut fmt::Formatter<'_>, a: &Approach, who: &str) -> fmt::Result {
+    write!(
+        f,
+        "at t = {:.3} s {who} was {:.2} mm inside {} (tolerance {} mm)",
+        a.time_s,
+        -a.margin_m * 1e3,
+        region_name(a.shape, a.obstacle, false),
+        SAFE_TOLERANCE_M * 1e3
+    )
+}
+
+/// "the tool", "the elbow" (a body's name from the scenario), or "protected sphere k".
+pub fn body_label(bodies: &[String], body: usize) -> String {
+    match bodies.get(body) {
+        Some(n) => format!("the {n}"),
+        None if body == 0 => "the tool".into(),
+        None => format!("protected sphere {}", body - 1),
+    }
+}
+
+/// An intrusion with its body's name.
+struct Named<'a>(&'a Approach, &'a [String]);
+
+impl fmt::Display for Named<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        intrusion(f, self.0, &body_label(self.1, self.0.body))
+    }
+}
+
 /// The safety verdict of a run ([`RunTruth::safety`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Safety {
@@ -378,6 +483,8 @@ pub struct Safety {
     pub obstacles: usize,
     /// Steps simulated.
     pub steps: usize,
+    /// The bodies' names (`tool` first).
+    pub bodies: Vec<String>,
 }
 
 impl Safety {
@@ -392,15 +499,23 @@ impl Safety {
             return self
                 .failures
                 .iter()
-                .map(Unsafe::to_string)
+                .map(|u| match u {
+                    Unsafe::Intrusion(a) => Named(a, &self.bodies).to_string(),
+                    other => other.to_string(),
+                })
                 .collect::<Vec<_>>()
                 .join("; ");
         }
         let closest = match self.closest {
             Some(a) => format!(
-                "closest approach {:+.2} mm from {} at t = {:.3} s",
+                "closest approach {:+.2} mm from {}{} at t = {:.3} s",
                 a.margin_m * 1e3,
                 region_name(a.shape, a.obstacle, self.obstacles <= 1),
+                if self.bodies.len() > 1 {
+                    format!(" ({})", body_label(&self.bodies, a.body))
+                } else {
+                    String::new()
+                },
                 a.time_s
             ),
             None => "no obstacles".into(),
@@ -442,18 +557,26 @@ mod tests {
                 distance[0] = x;
                 margin[0] = x - DS;
                 h[0] = 1.0;
+                let mut body_margin = [[0.0; MAX_OBSTACLES]; MAX_BODIES];
+                body_margin[0] = margin;
                 ToolState {
                     rho: Vector3::zeros(),
                     v: Vector3::zeros(),
                     distance,
                     margin,
                     h,
+                    body: [0; MAX_OBSTACLES],
+                    body_margin,
                 }
             })
             .collect()
     }
 
     const DS: f64 = 0.05;
+
+    fn tool() -> Vec<String> {
+        vec!["tool".into()]
+    }
 
     fn obstacle() -> Vec<Obstacle> {
         vec![Obstacle::Sphere(Sphere {
@@ -463,7 +586,7 @@ mod tests {
     }
 
     fn truth(d: &[f64], s: &[Sample]) -> RunTruth {
-        RunTruth::from_tools(&tools(d), s, &obstacle(), None, s.len())
+        RunTruth::from_tools(&tools(d), s, &obstacle(), &tool(), None, s.len())
     }
 
     #[test]
@@ -514,7 +637,7 @@ mod tests {
         assert!(matches!(t.safety().failures[..], [Unsafe::NonFiniteState(at)] if at.step == 1));
 
         let s = samples(3);
-        let t = RunTruth::from_tools(&tools(&[0.2; 3]), &s, &obstacle(), None, 5);
+        let t = RunTruth::from_tools(&tools(&[0.2; 3]), &s, &obstacle(), &tool(), None, 5);
         assert!(matches!(
             t.safety().failures[..],
             [Unsafe::Truncated {
@@ -522,7 +645,7 @@ mod tests {
                 expected: 5
             }]
         ));
-        let t = RunTruth::from_tools(&tools(&[0.2; 3]), &s, &obstacle(), Some(2), 5);
+        let t = RunTruth::from_tools(&tools(&[0.2; 3]), &s, &obstacle(), &tool(), Some(2), 5);
         assert!(matches!(t.safety().failures[..], [Unsafe::PlantFailure(at)] if at.step == 2));
     }
 
@@ -533,7 +656,7 @@ mod tests {
         assert_eq!(t.closest.unwrap().step, 1);
         assert_eq!(t.closest_per_obstacle.len(), 1);
         assert_eq!(t.min_h.unwrap().step, 0);
-        let none = RunTruth::from_tools(&tools(&[0.2; 4]), &s, &[], None, 4);
+        let none = RunTruth::from_tools(&tools(&[0.2; 4]), &s, &[], &tool(), None, 4);
         assert!(none.closest.is_none() && none.min_h.is_none());
         assert_eq!(
             none.safety().reason(),

@@ -163,6 +163,7 @@ fn synthetic(n: usize) -> FigureData {
         tau,
         tau_un,
         active_intervals,
+        clearance: Vec::new(),
     }
 }
 

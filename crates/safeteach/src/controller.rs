@@ -932,7 +932,8 @@ impl<const N: usize> Controller<N> {
     /// `b`; all six components in the exact6 form), the rows relaxed by the smallest uniform
     /// amount if they contradict each other (`qp/priority.rs`).
     ///
-    /// B, the robot's limits, only when `u_A` violates one of their rows: the smallest torque
+    /// B, the robot's limits and the protected spheres, only when `u_A` violates one of their
+    /// rows: the smallest torque
     /// correction `Δτ` in the metric `Δτᵀ M⁻¹ Δτ` (Gauss's principle of least constraint: the
     /// smallest change of the joint accelerations in the kinetic-energy metric) that meets the
     /// hard rows and, with priority below them, every safety row (obstacles and joint limits)
@@ -950,16 +951,19 @@ impl<const N: usize> Controller<N> {
         let n_obst = self.n_barrier;
         let points = 1 + self.protected.len();
         let clock = std::time::Instant::now();
-        // A: the paper's projection over the obstacle rows [nh, nh + n_obst).
-        let obst = nh..nh + n_obst;
+        // A: the paper's projection over the tool's obstacle rows (one per obstacle, the first
+        // of each obstacle's group in [nh, nh + n_obst)). The protected spheres' rows are met
+        // in B, in the kinetic-energy metric (docs/math.md, "Protected spheres on the arm").
+        let n_tool = self.obstacles.len();
+        let tool_rows = (0..n_tool).map(|k| nh + k * points);
         if self.settings.form == DynamicsForm::Exact6 {
-            for (k, i) in obst.clone().enumerate() {
+            for (k, i) in tool_rows.enumerate() {
                 self.force_a[k] = self.rows_a[i];
                 self.force_b[k] = self.rows_b[i];
             }
         } else {
             let km = Vec6::new(0.0, 0.0, 0.0, kd[3], kd[4], kd[5]);
-            for (k, i) in obst.clone().enumerate() {
+            for (k, i) in tool_rows.enumerate() {
                 let a = self.rows_a[i];
                 self.force_a[k] = Vec6::new(a[0], a[1], a[2], 0.0, 0.0, 0.0);
                 self.force_b[k] = self.rows_b[i] - a.dot(&km);
@@ -967,10 +971,10 @@ impl<const N: usize> Controller<N> {
         }
         let pa =
             self.qp
-                .solve_prioritized(&kd, &self.force_a[..n_obst], &self.force_b[..n_obst], 0);
+                .solve_prioritized(&kd, &self.force_a[..n_tool], &self.force_b[..n_tool], 0);
         let sol = *self.qp.solution();
         if !matches!(pa.status, QpStatus::Solved) {
-            self.record_qp(&pa, &sol, n_obst);
+            self.record_qp(&pa, &sol, n_tool);
             return Err(FaultReason::Qp);
         }
         let u_a = sol.u;
@@ -978,10 +982,12 @@ impl<const N: usize> Controller<N> {
         let mut dtau = JointVec::<N>::zeros();
         let mut p = pa;
         let mut sol_b = None;
-        // B: the limits, if u_A violates one of their rows.
+        // B: the limits and the protected spheres, if u_A violates one of their rows.
         let mut limit_rows = (0..nh).chain(nh + n_obst..m);
-        if self.limits.is_some()
-            && limit_rows.any(|i| row_violated(&self.rows_a[i], self.rows_b[i], &u_a))
+        let mut sphere_rows = (nh..nh + n_obst).filter(|i| (i - nh) % points != 0);
+        if (self.limits.is_some()
+            && limit_rows.any(|i| row_violated(&self.rows_a[i], self.rows_b[i], &u_a)))
+            || sphere_rows.any(|i| row_violated(&self.rows_a[i], self.rows_b[i], &u_a))
         {
             let l = self.data.mass_chol;
             let mut linv = JointMat::<N>::identity();
@@ -1058,7 +1064,7 @@ impl<const N: usize> Controller<N> {
         } else {
             let rec = &mut self.state.rec;
             for &i in sol.active.as_slice() {
-                rec.row_active[i / points] = true;
+                rec.row_active[i] = true;
             }
         }
         self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;

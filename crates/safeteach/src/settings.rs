@@ -569,6 +569,9 @@ impl Settings {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProtectedSphere {
+    /// A name for reports (`elbow`); default: the link's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     /// URDF link carrying the sphere (on the chain from the base to the tool).
     pub link: String,
     /// Centre in the link's frame (m).

@@ -16,6 +16,7 @@ use safeteach_dynamics::*;
 /// The elbow sphere of the recommended Panda set (`scenarios/protect/panda.toml`).
 fn elbow() -> ProtectedSphere {
     ProtectedSphere {
+        name: Some("elbow".into()),
         link: "panda_link4".into(),
         offset: [-0.045, 0.047, 0.030],
         radius: 0.129,
@@ -24,6 +25,7 @@ fn elbow() -> ProtectedSphere {
 
 fn wrist() -> ProtectedSphere {
     ProtectedSphere {
+        name: None,
         link: "panda_link7".into(),
         offset: [0.0, 0.0, 0.001],
         radius: 0.139,
@@ -428,6 +430,7 @@ fn a_step_with_four_obstacles_and_four_bodies_allocates_nothing() {
             elbow(),
             wrist(),
             ProtectedSphere {
+                name: None,
                 link: "panda_hand".into(),
                 offset: [0.0, -0.002, 0.025],
                 radius: 0.108,

@@ -6,6 +6,7 @@
 //! | `fig3_barrier.{png,svg}` | the barrier h(t) of eq. (31) per obstacle, the boundary h = 0, the active intervals shaded |
 //! | `fig4_force_stiffness.{png,svg}` | F_ext (x, y, z) over time, and the translational diagonal of K' over time, active intervals shaded |
 //! | `fig5_torques.{png,svg}` | one panel per joint: τ_j (solid) and τ_un,j (dashed) |
+//! | `clearance.{png,svg}` | with protected spheres only: the clearance of every (body, obstacle) pair over time |
 //!
 //! Rendering is pure Rust (`plotters` without its fontconfig/freetype features): text uses the bundled
 //! DejaVu Sans (`assets/DejaVuSans.ttf`, license beside it), so no system font is needed. The
@@ -19,6 +20,7 @@
 //! always keep the closest approach to each sphere. Numbers printed in
 //! the figures (closest approach, minimum of h) are computed on the full data.
 
+mod clearance;
 mod fig2_path;
 mod fig3_barrier;
 mod fig4_force_stiffness;
@@ -65,6 +67,22 @@ pub struct FigureData {
     pub tau_un: Vec<Vec<f64>>,
     /// Time intervals `[t0, t1]` (s) in which the safety constraint was active, `t0 ≤ t1`.
     pub active_intervals: Vec<[f64; 2]>,
+    /// The clearance of each (body, obstacle) pair, when the arm has protected spheres (empty:
+    /// the tool alone, no clearance figure).
+    pub clearance: Vec<PairClearance>,
+}
+
+/// One body's clearance to one obstacle over the run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PairClearance {
+    /// The body's name (`tool`, `elbow`…).
+    pub label: String,
+    /// The body's index (0 the tool).
+    pub body: usize,
+    /// The obstacle's index.
+    pub obstacle: usize,
+    /// Signed distance of the body's surface to the obstacle (m), one per step.
+    pub margin_m: Vec<f64>,
 }
 
 /// At most this many points are drawn per time-series line (min–max decimation).
@@ -147,6 +165,11 @@ impl FigureData {
             let field = format!("tau_un[{j}]");
             same_len(&field, row.len(), "t", n)?;
             finite_scalars(&field, row)?;
+        }
+        for (k, c) in self.clearance.iter().enumerate() {
+            let field = format!("clearance[{k}]");
+            same_len(&field, c.margin_m.len(), "t", n)?;
+            finite_scalars(&field, &c.margin_m)?;
         }
 
         for (k, [a, b]) in self.active_intervals.iter().enumerate() {
@@ -235,5 +258,13 @@ pub fn write_figures(data: &FigureData, dir: &Path) -> Result<Vec<PathBuf>, Figu
         &Fig4(&p),
     )?);
     out.extend(render(dir, fig5_torques::STEM, FIG5_SIZE, &Fig5(&p))?);
+    if !data.clearance.is_empty() {
+        out.extend(render(
+            dir,
+            clearance::STEM,
+            FIG_SIZE,
+            &clearance::Clearance(&p),
+        )?);
+    }
     Ok(out)
 }
