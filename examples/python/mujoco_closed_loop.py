@@ -272,9 +272,12 @@ class Run:
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "rk4": mujoco.mjtIntegrator.mjINT_RK4}
 
 
-def run(egg: Egg, integrator: str = "euler", substeps: int = 1, operator: bool = True, model=None) -> Run:
+def run(
+    egg: Egg, integrator: str = "euler", substeps: int = 1, operator: bool = True, model=None, safety: bool = True
+) -> Run:
     """The controller on MuJoCo's plant for the scenario's duration; MuJoCo integrates each
-    control period in ``substeps`` steps with ``integrator``."""
+    control period in ``substeps`` steps with ``integrator``. ``safety=False`` gives the
+    controller no obstacle (the nominal impedance; margins still measured to the egg)."""
     m = model if model is not None else panda6_mujoco()
     dt = float(egg.settings.get("dt", 1e-3))
     m.opt.timestep = dt / substeps
@@ -286,7 +289,7 @@ def run(egg: Egg, integrator: str = "euler", substeps: int = 1, operator: bool =
     ctrl = safeteach.Controller(
         safeteach.Model.builtin("panda6"),
         egg.settings,
-        obstacles=[{"shape": "sphere", "center": egg.center.tolist(), "radius": egg.radius}],
+        obstacles=[{"shape": "sphere", "center": egg.center.tolist(), "radius": egg.radius}] if safety else [],
     )
     jacp = np.zeros((3, m.nv))
     log = Run()
@@ -303,7 +306,7 @@ def run(egg: Egg, integrator: str = "euler", substeps: int = 1, operator: bool =
         log.t.append(t)
         log.p.append(p)
         log.margin.append(np.linalg.norm(p - egg.center) - egg.radius)
-        log.h.append(out["h"][0])
+        log.h.append(out["h"][0] if safety else np.nan)
         log.force.append(f)
         log.k.append(np.diag(out["k"])[:3])
         log.tau.append(out["tau"])

@@ -90,13 +90,15 @@ def test_egg_closed_loop_agrees_with_simulate(plant, egg):
 
 
 def test_reference_through_a_sphere_on_mujoco(plant, egg):
-    """The reference runs straight through a sphere (no operator): the filter holds the tool at
-    D_s on MuJoCo's plant (default Euler integrator), with the constraint active."""
+    """The reference runs straight through a sphere (no operator): without the filter the tool
+    goes through it; with it, the tool stays out on MuJoCo's plant (default Euler integrator),
+    with the constraint active."""
     (t0, p0, _), (t1, p1, _) = egg.waypoints[0], egg.waypoints[-1]
     through = dataclasses.replace(egg, center=(p0 + p1) / 2, radius=0.05)
+    free = mcl.run(through, "euler", 1, operator=False, model=plant, safety=False)
+    assert free.margin.min() < -0.04  # through the centre
     r = mcl.run(through, "euler", 1, operator=False, model=plant)
     assert r.margin.min() > -SAFE_TOLERANCE_M
-    assert r.margin.min() < 0.01  # it was pushed against the sphere
     assert (r.status == "constrained").sum() > 100
     assert not any(s.startswith("fault") for s in r.status)
 

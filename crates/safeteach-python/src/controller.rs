@@ -257,6 +257,39 @@ impl PyController {
         with_controller!(&mut self.inner, c => step(py, c, t, [q, dq, tau_ext], reference))
     }
 
+    /// For the overhead benchmark (examples/python/bench_step.py): `repeat` steps of the input
+    /// `(t + k dt, q, dq, tau_ext, reference)` in a Rust loop, timed there; the mean wall time
+    /// of one step (ns). Not API.
+    #[pyo3(signature = (t, q, dq, tau_ext, reference, repeat))]
+    #[allow(clippy::too_many_arguments)]
+    fn _rust_step_ns(
+        &mut self,
+        t: f64,
+        q: &Bound<'_, PyAny>,
+        dq: &Bound<'_, PyAny>,
+        tau_ext: &Bound<'_, PyAny>,
+        reference: &Bound<'_, PyAny>,
+        repeat: usize,
+    ) -> PyResult<f64> {
+        let reference = reference_from(reference, None)?;
+        with_controller!(&mut self.inner, c => {
+            let dt = c.settings().dt;
+            let mut input = StepInput {
+                time: finite(t, "t")?,
+                q: vector(q, "q")?,
+                qd: vector(dq, "dq")?,
+                external: ExternalEstimate::JointTorque(vector(tau_ext, "tau_ext")?),
+                reference,
+            };
+            let start = std::time::Instant::now();
+            for k in 0..repeat {
+                input.time = t + k as f64 * dt;
+                std::hint::black_box(c.step(std::hint::black_box(&input)));
+            }
+            Ok(start.elapsed().as_nanos() as f64 / repeat.max(1) as f64)
+        })
+    }
+
     /// Moves obstacle `index` to `obstacle` (a dict, absolute coordinates) with `velocity`
     /// (m/s, base frame), which the barrier takes into account; call it before `step` in every
     /// period in which the obstacle moved.

@@ -4,6 +4,7 @@
 //! of the project (settings, obstacles, summaries).
 
 use nalgebra::{Matrix3, SMatrix, SVector};
+use numpy::ndarray::ArrayView2;
 use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -70,13 +71,20 @@ fn read<const R: usize, const C: usize>(
             shape_text(shape)
         )));
     }
-    let ro = a
-        .try_readonly()
-        .map_err(|e| value_error(format!("{name}: {e}")))?;
-    let view = ro.as_array();
+    // A contiguous array is copied out directly (no borrow registration: the fast path of
+    // `Controller.step`); any other through a read-only view, in logical (row-major) order.
+    let values: Vec<f64> = match a.to_vec() {
+        Ok(v) => v,
+        Err(_) => a
+            .try_readonly()
+            .map_err(|e| value_error(format!("{name}: {e}")))?
+            .as_array()
+            .iter()
+            .copied()
+            .collect(),
+    };
     let mut m = SMatrix::<f64, R, C>::zeros();
-    for (k, x) in view.iter().enumerate() {
-        // numpy iterates in logical (row-major) order.
+    for (k, x) in values.iter().enumerate() {
         let (i, j) = (k / C, k % C);
         if !x.is_finite() {
             let at = if vector {
@@ -135,22 +143,23 @@ pub fn vector_out<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> 
     PyArray1::from_slice(py, v)
 }
 
+/// Largest matrix written through the stack buffer of [`matrix_out`] (7 × 7).
+const MAX_MATRIX: usize = 64;
+
 /// A matrix as a new C-ordered 2-D array.
 pub fn matrix_out<'py, const R: usize, const C: usize>(
     py: Python<'py>,
     m: &SMatrix<f64, R, C>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let a = PyArray2::<f64>::zeros(py, [R, C], false);
-    {
-        let mut rw = a.try_readwrite().map_err(value_error)?;
-        let s = rw.as_slice_mut().map_err(value_error)?;
-        for i in 0..R {
-            for j in 0..C {
-                s[i * C + j] = m[(i, j)];
-            }
+    let mut buf = [0.0; MAX_MATRIX];
+    let row_major = &mut buf[..R * C];
+    for i in 0..R {
+        for j in 0..C {
+            row_major[i * C + j] = m[(i, j)];
         }
     }
-    Ok(a)
+    let view = ArrayView2::from_shape((R, C), &*row_major).map_err(value_error)?;
+    Ok(PyArray2::from_array(py, &view))
 }
 
 /// Plain Python data as JSON: `None`, bools, ints, floats (finite), strings, dicts with string
