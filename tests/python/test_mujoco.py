@@ -104,6 +104,7 @@ def test_reference_through_a_sphere_on_mujoco(plant, egg):
 
 
 def test_example_writes_the_figures(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
     assert mcl.main(["--out", str(tmp_path)]) == 0
     for name in ("fig2_path.png", "fig3_barrier.png", "fig4_force_stiffness.png"):
         assert (tmp_path / name).stat().st_size > 10_000
