@@ -4,6 +4,7 @@
 use crate::controller::MAX_OBSTACLES;
 use crate::qp::QpStatus;
 use crate::status::{QpRecord, StepFlags, StepStatus};
+use crate::MAX_JOINTS;
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach_dynamics::{JointVec, Mat6, Vec6};
 
@@ -140,7 +141,14 @@ pub struct StepRecord {
     /// from it by `J⁻ᵀΔτ` when the limits corrected it.
     pub u_paper: Vec6,
     /// `Δτ`, the limits' torque correction (stage 5 B) (Nm; entries beyond the arm's joints 0).
-    pub dtau_limits: Vec6,
+    pub dtau_limits: [f64; MAX_JOINTS],
+    /// `τ_ns`, the null-space posture torque of a redundant arm (Nm; 0 for six joints).
+    pub tau_nullspace: [f64; MAX_JOINTS],
+    /// `q̇ᵀτ_ns`, the null-space torque's power (W), booked with the tank (0 for six joints).
+    pub p_nullspace: f64,
+    /// `β`, the share of the null-space torque that the tank could pay (1 unless its energy
+    /// is near `δ + nullspace.tank_reserve`).
+    pub nullspace_scale: f64,
 }
 
 impl StepRecord {
@@ -197,7 +205,10 @@ impl StepRecord {
             joint_rows_active: 0,
             torque_rows_active: 0,
             u_paper: z,
-            dtau_limits: z,
+            dtau_limits: [0.0; MAX_JOINTS],
+            tau_nullspace: [0.0; MAX_JOINTS],
+            p_nullspace: 0.0,
+            nullspace_scale: 1.0,
         }
     }
 

@@ -71,7 +71,8 @@ fn clear<const N: usize>(
 
 /// Operational-space quantities. Requires `tool_jacobian`, `tool_jacobian_dot_qd` (or
 /// `jacobian_time_variation`), `mass_matrix` + `cholesky_factor`, `coriolis_qd` and `gravity`;
-/// with `full` also `jacobian_time_variation` and `coriolis_matrix`, and then fills `cxi` (N = 6).
+/// with `full` also `jacobian_time_variation` and `coriolis_matrix`, and then fills `cxi`
+/// (for N ≠ 6 Khatib's `Λ (J M⁻¹ C − J̇) J̄`).
 /// Fills `mxi_inv`, `mxi`, `gxi`, `mxi_inv_cxi_xid`, `jacobian_inverse`, `jacobian_condition`,
 /// `nullspace`, `os_status`, and returns the status.
 pub fn operational_space<const N: usize>(
@@ -127,7 +128,23 @@ pub fn operational_space<const N: usize>(
         let mut lam = Mat6::identity();
         forward_substitute(&lc, &mut lam);
         back_substitute(&lc, &mut lam);
-        cond = norm1(&data.mxi_inv) * norm1(&lam);
+        let cond_lambda = norm1(&data.mxi_inv) * norm1(&lam);
+        if cond_lambda.is_nan() || cond_lambda > SINGULAR {
+            return clear(data, OperationalSpaceStatus::Singular);
+        }
+        // The Jacobian's own condition, comparable with the square case's: √κ₁(J Jᵀ) (κ₂(J)
+        // = √κ₂(J Jᵀ), and the 1-norm estimate is within a factor 6 of the 2-norm one).
+        // κ(M_ξ⁻¹) above carries the mass matrix's spread too (~10³ more on a Panda).
+        let jjt = data.jacobian * data.jacobian.transpose();
+        let mut ljj = Mat6::zeros();
+        cond = if cholesky_in_place(&jjt, &mut ljj) {
+            let mut inv = Mat6::identity();
+            forward_substitute(&ljj, &mut inv);
+            back_substitute(&ljj, &mut inv);
+            (norm1(&jjt) * norm1(&inv)).sqrt()
+        } else {
+            f64::INFINITY
+        };
         if cond.is_nan() || cond > SINGULAR {
             return clear(data, OperationalSpaceStatus::Singular);
         }
@@ -139,7 +156,16 @@ pub fn operational_space<const N: usize>(
         data.gxi = jbar.tr_mul(&data.gravity);
         data.nullspace = SMatrix::identity() - data.jacobian.tr_mul(&jbar.transpose());
         data.jacobian_inverse = jbar;
-        data.cxi.fill(0.0);
+        if full {
+            // Khatib's μ: C_ξ = Λ (J M⁻¹ C − J̇) J̄, the task-space Coriolis matrix of a
+            // redundant arm for the joint velocity J̄ ξ̇ (no null-space motion).
+            let mut minv_c = data.coriolis;
+            forward_substitute(&l, &mut minv_c);
+            back_substitute(&l, &mut minv_c);
+            data.cxi = data.mxi * (data.jacobian * minv_c - data.jdot) * jbar;
+        } else {
+            data.cxi.fill(0.0);
+        }
     }
     data.jacobian_condition = cond;
     let status = if cond > ILL_CONDITIONED {
