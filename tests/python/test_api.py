@@ -191,14 +191,27 @@ def test_controller_errors(panda6, settings, obstacles, message):
     assert message in str(e.value)
 
 
-def test_controller_of_other_dof():
-    # The controller's own message for an arm it does not handle (today: 6 DoF only).
-    try:
-        c = safeteach.Controller(safeteach.Model.builtin("panda7"), {})
-    except ValueError as e:
-        assert "degrees of freedom" in str(e)
-    else:
-        assert c.dof == 7
+def test_controller_of_seven_joints():
+    """The 7-DoF Panda: at rest on the reference the command is gravity compensation; a 1-DoF
+    arm gets the controller's own message."""
+    m = safeteach.Model.builtin("panda7")
+    q = np.append(Q6, math.pi / 4)
+    p, r = m.pose(q)
+    c = safeteach.Controller(m, {}, obstacles=[egg_obstacle(safeteach.Model.builtin("panda6"))])
+    assert c.dof == 7
+    out = c.step(0.0, q, np.zeros(7), np.zeros(7), reference=(p, r))
+    assert out["tau"].shape == (7,) and out["status"] == "nominal"
+    np.testing.assert_allclose(out["tau"], m.gravity(q), atol=1e-12)
+    with pytest.raises(ValueError, match="q: expected shape \\(7,\\)"):
+        c.step(0.0, Q6, np.zeros(7), np.zeros(7), reference=(p, r))
+    from conftest import REPO
+
+    one = safeteach.Model.from_urdf(
+        REPO / "crates" / "safeteach-dynamics" / "tests" / "data" / "planar_2r.urdf", tool="tool", lock={"joint2": 0.0}
+    )
+    assert one.dof == 1
+    with pytest.raises(ValueError, match="degrees of freedom"):
+        safeteach.Controller(one, {})
 
 
 def test_step_errors(panda6):

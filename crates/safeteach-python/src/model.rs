@@ -19,13 +19,13 @@ pub const MAX_DOF: usize = 7;
 pub struct Arm<const N: usize> {
     /// The model.
     pub model: Model<N>,
-    data: Box<Data<N>>,
+    data: Data<N>,
 }
 
 impl<const N: usize> Arm<N> {
     fn new(model: Model<N>) -> Self {
         Self {
-            data: Box::new(Data::new(&model)),
+            data: Data::new(&model),
             model,
         }
     }
@@ -34,19 +34,19 @@ impl<const N: usize> Arm<N> {
 /// A model of any supported number of degrees of freedom.
 pub enum AnyModel {
     /// 1 DoF.
-    D1(Arm<1>),
+    D1(Box<Arm<1>>),
     /// 2 DoF.
-    D2(Arm<2>),
+    D2(Box<Arm<2>>),
     /// 3 DoF.
-    D3(Arm<3>),
+    D3(Box<Arm<3>>),
     /// 4 DoF.
-    D4(Arm<4>),
+    D4(Box<Arm<4>>),
     /// 5 DoF.
-    D5(Arm<5>),
+    D5(Box<Arm<5>>),
     /// 6 DoF.
-    D6(Arm<6>),
+    D6(Box<Arm<6>>),
     /// 7 DoF.
-    D7(Arm<7>),
+    D7(Box<Arm<7>>),
 }
 
 /// Runs `$body` with `$arm` bound to the `Arm<N>` inside an `AnyModel`, for whichever `N` it is.
@@ -68,9 +68,9 @@ pub(crate) use with_arm;
 impl AnyModel {
     /// The model of a chain, with as many degrees of freedom as the chain has moving joints.
     fn from_chain(chain: &Chain) -> Result<Self, String> {
-        fn arm<const N: usize>(chain: &Chain) -> Result<Arm<N>, String> {
+        fn arm<const N: usize>(chain: &Chain) -> Result<Box<Arm<N>>, String> {
             Model::<N>::from_chain(chain)
-                .map(Arm::new)
+                .map(|m| Box::new(Arm::new(m)))
                 .map_err(|e| e.to_string())
         }
         Ok(match chain.dof() {
@@ -213,8 +213,8 @@ impl PyModel {
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
         let inner = match name {
-            "panda6" => AnyModel::D6(Arm::new(panda::panda6().map_err(load_error)?)),
-            "panda7" => AnyModel::D7(Arm::new(panda::panda7().map_err(load_error)?)),
+            "panda6" => AnyModel::D6(Box::new(Arm::new(panda::panda6().map_err(load_error)?))),
+            "panda7" => AnyModel::D7(Box::new(Arm::new(panda::panda7().map_err(load_error)?))),
             "fr3" => {
                 return Err(value_error(
                     "Model.builtin(\"fr3\"): the FR3 is not built into this version of \
