@@ -2,14 +2,16 @@
 argument. Values are checked against independent computations (finite differences of the pose,
 M q̈ + C q̇ + G = τ, the scenario's own numbers), not against numbers copied from a run."""
 
+import json
 import math
 
 import numpy as np
 import pytest
 
 import safeteach
-from conftest import EGG
+from conftest import EGG, REPO
 
+FR3_REFERENCE = REPO / "crates" / "safeteach-dynamics" / "tests" / "data" / "reference" / "fr3.json"
 Q6 = np.array([0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2])
 
 
@@ -36,13 +38,33 @@ def test_builtin_models(panda6):
         safeteach.Model.builtin("ur5e")
 
 
-def test_builtin_fr3_is_named():
-    try:
-        m = safeteach.Model.builtin("fr3")
-    except ValueError as e:
-        assert "fr3" in str(e)
-    else:
-        assert m.dof == 7
+def test_builtin_fr3_agrees_with_pinocchio_reference():
+    """Model.builtin("fr3") is the FR3 with the hand: its terms equal Pinocchio 4.1's on the
+    same URDF (the reference data tools/reference/generate.py wrote; the Rust tests compare the
+    library with it at 1e-10 relative, here the bindings at 1e-10 times the term's size)."""
+    m = safeteach.Model.builtin("fr3")
+    ref = json.loads(FR3_REFERENCE.read_text())
+    assert m.dof == 7 and m.tool_frame == "hand_tcp"
+    assert m.joint_names == ref["provenance"]["joint_names"]
+    np.testing.assert_array_equal(m.limits["lower"], ref["provenance"]["joint_limits"]["lower"])
+
+    def close(ours, theirs, scale=1.0):
+        theirs = np.asarray(theirs)
+        tol = 1e-10 * scale * max(1.0, np.abs(theirs).max())
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=tol)
+
+    for s in ref["states"]:
+        q, dq, tau = (np.array(s[k]) for k in ("q", "qd", "tau"))
+        pose = np.array(s["pose"])
+        p, r = m.pose(q)
+        close(p, pose[:3, 3])
+        close(r, pose[:3, :3])
+        close(m.jacobian(q), s["jacobian"])
+        close(m.mass_matrix(q), s["mass"])
+        close(m.gravity(q), s["gravity"])
+        close(m.coriolis(q, dq), s["coriolis_qd"])
+        # ABA's q̈ scales with M⁻¹ (cond(M) up to ~1e3 on these arms), as in the Rust test.
+        close(m.forward_dynamics(q, dq, tau), s["qdd"], scale=np.linalg.cond(s["mass"]))
 
 
 def test_shapes_types_and_lists(panda6):

@@ -6,7 +6,7 @@ use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use safeteach_dynamics::{
-    coriolis_qd, forward_dynamics, forward_kinematics, forward_kinematics_velocity, gravity,
+    coriolis_qd, forward_dynamics, forward_kinematics, forward_kinematics_velocity, fr3, gravity,
     mass_matrix, panda, tool_jacobian, Chain, Data, DynamicsError, InertiaPolicy, LoadOptions,
     Model,
 };
@@ -209,21 +209,17 @@ impl PyModel {
         inner.map(|inner| Self { inner }).map_err(value_error)
     }
 
-    /// A built-in robot: `"panda6"` (the paper's Panda, joint 7 locked at −π/2), `"panda7"`.
+    /// A built-in robot: `"panda6"` (the paper's Panda, joint 7 locked at −π/2), `"panda7"`,
+    /// `"fr3"` (the Franka Research 3 with the hand, tool frame `hand_tcp`).
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
         let inner = match name {
             "panda6" => AnyModel::D6(Box::new(Arm::new(panda::panda6().map_err(load_error)?))),
             "panda7" => AnyModel::D7(Box::new(Arm::new(panda::panda7().map_err(load_error)?))),
-            "fr3" => {
-                return Err(value_error(
-                    "Model.builtin(\"fr3\"): the FR3 is not built into this version of \
-                     safeteach; built in: panda6, panda7",
-                ))
-            }
+            "fr3" => AnyModel::D7(Box::new(Arm::new(fr3::fr3().map_err(load_error)?))),
             other => {
                 return Err(value_error(format!(
-                    "Model.builtin({other:?}): unknown robot; built in: panda6, panda7"
+                    "Model.builtin({other:?}): unknown robot; built in: panda6, panda7, fr3"
                 )))
             }
         };

@@ -27,7 +27,7 @@ class Model:
     ) -> Model: ...
     @staticmethod
     def builtin(name: str) -> Model:
-        """"panda6" (joint 7 locked at -pi/2, the paper's arm), "panda7", "fr3"."""
+        """"panda6" (joint 7 locked at -pi/2, the paper's arm), "panda7", "fr3" (the FR3 with the hand, tool hand_tcp)."""
     @property
     def dof(self) -> int: ...
     @property
