@@ -15,7 +15,8 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 /// The column names of the table in `docs/log-columns.md` (first cell of each row of the
-/// `log.csv` table), with `x1`…`x6` expanded; per-obstacle names without suffix.
+/// `log.csv` table), with `x1`…`x6` expanded; per-obstacle names without suffix; the columns of
+/// seven joints only left out.
 fn documented_columns() -> Vec<String> {
     let doc = std::fs::read_to_string(root().join("docs/log-columns.md")).unwrap();
     let table = doc
@@ -26,6 +27,11 @@ fn documented_columns() -> Vec<String> {
     let mut out = Vec::new();
     for line in table.lines().filter(|l| l.starts_with("| `")) {
         let cell = line.split('|').nth(1).unwrap();
+        // The egg's arm has six joints: a column documented for seven only (`p_ns`) is absent.
+        let meaning = line.split('|').nth(3).unwrap().trim();
+        if meaning.starts_with("seven joints only") {
+            continue;
+        }
         let names: Vec<&str> = cell.split('`').skip(1).step_by(2).collect();
         if let [a, b] = names[..] {
             if let (Some(pa), Some(pb)) = (a.strip_suffix('1'), b.strip_suffix('6')) {
