@@ -383,7 +383,7 @@ fn finite(file: &str, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
 
 /// One `[[obstacles]]` entry as the controller's [`Obstacle`], every field checked: the error
 /// names `obstacles[i].<field>` and the value.
-fn resolve_obstacle(
+pub fn resolve_obstacle(
     src: &str,
     i: usize,
     o: &ObstacleSpec,

@@ -1,0 +1,91 @@
+//! What computes the command in the callback: the safety-filtered controller, or (for the
+//! plumbing tests of the connection, ring and writer only) a plain joint damping.
+
+use safeteach::{Controller, ExternalEstimate, Reference, StepInput, StepRecord};
+use safeteach_dynamics::{forward_kinematics, gravity, Data, JointVec, Model};
+
+/// Which law the callback runs.
+#[doc(hidden)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum LawChoice {
+    /// The safety-filtered Cartesian impedance controller (the only choice of the command line).
+    #[default]
+    Controller,
+    /// `τ − G = −d q̇` (Nm s/rad): the robot holds the arm against gravity and the joints are
+    /// damped. Not a teaching controller: it exercises the loop without `Controller<7>`.
+    JointDamping(f64),
+}
+
+/// One cycle's output of a law.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LawOutput {
+    pub tau: JointVec<7>,
+    pub tau_without_gravity: JointVec<7>,
+    pub step: Option<StepRecord>,
+    pub qp_ns: u32,
+}
+
+/// The law with its state.
+pub(crate) enum Law {
+    Controller(Box<Controller<7>>),
+    JointDamping {
+        model: Box<Model<7>>,
+        data: Box<Data<7>>,
+        damping: f64,
+    },
+}
+
+impl Law {
+    /// One cycle. Allocates nothing.
+    pub fn step(
+        &mut self,
+        time: f64,
+        q: &JointVec<7>,
+        qd: &JointVec<7>,
+        tau_ext: &JointVec<7>,
+        reference: &Reference,
+    ) -> LawOutput {
+        match self {
+            Self::Controller(c) => {
+                let cmd = c.step(&StepInput {
+                    time,
+                    q: *q,
+                    qd: *qd,
+                    external: ExternalEstimate::JointTorque(*tau_ext),
+                    reference: *reference,
+                });
+                LawOutput {
+                    tau: cmd.tau,
+                    tau_without_gravity: cmd.tau_without_gravity,
+                    step: Some(cmd.record),
+                    qp_ns: cmd.timing.qp_ns,
+                }
+            }
+            Self::JointDamping {
+                model,
+                data,
+                damping,
+            } => {
+                forward_kinematics(model, data, q);
+                gravity(model, data);
+                let tau_ng = -*damping * qd;
+                LawOutput {
+                    tau: tau_ng + data.gravity,
+                    tau_without_gravity: tau_ng,
+                    step: None,
+                    qp_ns: 0,
+                }
+            }
+        }
+    }
+
+    /// The tool pose at the last step's `q` (position, quaternion `[x, y, z, w]`).
+    pub fn tool_pose(&self) -> ([f64; 3], [f64; 4]) {
+        let t = match self {
+            Self::Controller(c) => &c.data().o_t_ee,
+            Self::JointDamping { data, .. } => &data.o_t_ee,
+        };
+        let q = nalgebra::UnitQuaternion::from_rotation_matrix(&t.rotation).coords;
+        (t.translation.vector.into(), [q.x, q.y, q.z, q.w])
+    }
+}

@@ -1,0 +1,451 @@
+//! A session on the robot: connect, compare the models, check the start (or move to it), set
+//! the collision behaviour, run the 1 kHz torque loop, stop, and write the outputs.
+
+use crate::error::{io_error, TeachError};
+use crate::law::{Law, LawChoice};
+use crate::model_check::ModelComparison;
+use crate::plan::TeachScenario;
+use crate::record::{CycleRecord, RING_CAPACITY};
+use crate::replay::{ReplayReference, TaughtPath};
+use crate::summary::{StopReason, TeachSummary};
+use crate::writer::{Writer, WriterStats};
+use franka::{
+    limit_rate_torques, motion_finished, ControllerMode, FciVersion, JointPositions,
+    RealtimeConfig, Robot, RobotState, Torques, DELTA_T, MAX_CUTOFF_FREQUENCY, MAX_TORQUE_RATE,
+};
+use safeteach::{Controller, Reference};
+use safeteach_dynamics::{Data, JointVec};
+use safeteach_sim::trajectory::Trajectory;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Collision thresholds (`setCollisionBehavior`, lower = upper, nominal = acceleration phase):
+/// joint torques (Nm) and Cartesian forces/torques at the end effector (N, Nm). Above them the
+/// robot stops with a reflex (`cartesian_reflex` / `joint_reflex`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CollisionThresholds {
+    /// Per joint (Nm).
+    pub joint: [f64; 7],
+    /// `[x, y, z, roll, pitch, yaw]` (N, Nm).
+    pub cartesian: [f64; 6],
+}
+
+impl Default for CollisionThresholds {
+    /// High enough that an operator guiding the tool (the paper's experiment pushes with up to
+    /// 80 N) does not trip a reflex: 60 Nm on joints 1–4 and 10 Nm on joints 5–7 (69 % and 83 %
+    /// of their torque limits, 87 and 12 Nm), 100 N and 30 Nm at the end effector. Lower them for a first
+    /// run (docs/franka.md, safety checklist).
+    fn default() -> Self {
+        Self {
+            joint: [60.0, 60.0, 60.0, 60.0, 10.0, 10.0, 10.0],
+            cartesian: [100.0, 100.0, 100.0, 30.0, 30.0, 30.0],
+        }
+    }
+}
+
+/// Largest distance of `q` from `q0` at which the motion starts without `--move-to-start` (rad).
+pub const DEFAULT_Q0_TOLERANCE: f64 = 0.05;
+/// Peak joint speed of the motion to `q0` (rad/s).
+pub const MOVE_TO_START_SPEED: f64 = 0.3;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub enum Motion {
+    /// The scenario's reference.
+    Scenario,
+    /// A taught path at `speed` times its pace.
+    Replay {
+        /// The path.
+        path: TaughtPath,
+        /// Time scale (> 0).
+        speed: f64,
+    },
+}
+
+/// How to run it.
+#[derive(Clone, Debug)]
+pub struct TeachOptions {
+    /// `HOST` or `HOST:PORT` of the robot's FCI.
+    pub address: String,
+    /// Real-time scheduling: enforced (a `PREEMPT_RT` kernel) or ignored (`FRANKA_REALTIME=ignore`).
+    pub realtime: RealtimeConfig,
+    /// Length of the motion (s) [default: the scenario's duration, or the replay's].
+    pub duration: Option<f64>,
+    /// Move to `q0` first when the robot is not there.
+    pub move_to_start: bool,
+    /// Tolerance of the start check (rad).
+    pub q0_tolerance: f64,
+    /// Collision thresholds.
+    pub collision: CollisionThresholds,
+    /// Output directory (`log.csv`, `summary.json`, `report.html`).
+    pub out: PathBuf,
+    /// Where to write the taught path, if anywhere.
+    pub record: Option<PathBuf>,
+    /// Raised (by Ctrl-C) to end the motion cleanly.
+    pub stop: Arc<AtomicBool>,
+    /// The law run in the callback.
+    #[doc(hidden)]
+    pub law: LawChoice,
+}
+
+impl TeachOptions {
+    /// Options with the defaults for a robot at `address`, output into `out`.
+    pub fn new(address: &str, out: PathBuf) -> Self {
+        Self {
+            address: address.into(),
+            realtime: realtime_from_env(),
+            duration: None,
+            move_to_start: false,
+            q0_tolerance: DEFAULT_Q0_TOLERANCE,
+            collision: CollisionThresholds::default(),
+            out,
+            record: None,
+            stop: Arc::new(AtomicBool::new(false)),
+            law: LawChoice::Controller,
+        }
+    }
+}
+
+/// `FRANKA_REALTIME=ignore` → [`RealtimeConfig::Ignore`] (an ordinary kernel, e.g. against
+/// franka-sim); anything else → [`RealtimeConfig::Enforce`], franka-rs's default.
+pub fn realtime_from_env() -> RealtimeConfig {
+    match std::env::var("FRANKA_REALTIME").as_deref() {
+        Ok("ignore") => RealtimeConfig::Ignore,
+        _ => RealtimeConfig::Enforce,
+    }
+}
+
+/// The result of a session that reached the torque loop: the summary (also written to
+/// `summary.json`), and the error that ended it, if one did (the outputs are complete either
+/// way).
+#[derive(Debug)]
+pub struct Session {
+    /// The summary.
+    pub summary: TeachSummary,
+    /// The writer's statistics.
+    pub stats: WriterStats,
+    /// The error that ended the motion.
+    pub error: Option<TeachError>,
+}
+
+/// The reference of the loop.
+enum Source {
+    Trajectory(Trajectory),
+    Replay(ReplayReference),
+}
+
+impl Source {
+    fn at(&self, t: f64) -> Reference {
+        match self {
+            Self::Trajectory(tr) => tr.at(t),
+            Self::Replay(r) => r.at(t),
+        }
+    }
+}
+
+fn jv(a: &[f64; 7]) -> JointVec<7> {
+    JointVec::<7>::from_column_slice(a)
+}
+
+/// Runs a session. `say` gets the messages for the user (warnings, progress) as they happen.
+pub fn run(
+    scenario: &TeachScenario,
+    motion: &Motion,
+    opts: &TeachOptions,
+    say: &mut dyn FnMut(&str),
+) -> Result<Session, TeachError> {
+    let address = opts.address.as_str();
+    let fr = |during: &'static str| move |e| TeachError::from_franka(address, during, e);
+    std::fs::create_dir_all(&opts.out).map_err(io_error(&opts.out))?;
+    let robot = Robot::new(address, opts.realtime).map_err(fr("connect"))?;
+    let version = robot.fci_version();
+    say(&format!("connected to {address} (FCI {version:?})"));
+
+    // The robot's model against ours.
+    let state = robot.read_once().map_err(fr("read state"))?;
+    let mut warnings = Vec::new();
+    let comparison = match robot.load_model() {
+        Ok(m) => {
+            let c = ModelComparison::new(
+                &scenario.model,
+                &jv(&state.q),
+                &m.mass(&state),
+                &m.gravity_q(
+                    &state.q,
+                    state.m_total,
+                    &state.F_x_Ctotal,
+                    &[0.0, 0.0, -9.81],
+                ),
+            );
+            if !c.agrees() {
+                warnings.push(format!(
+                    "the robot's model and {}'s disagree at the start: {}",
+                    scenario.file.robot.model,
+                    c.describe()
+                ));
+            }
+            Some(c)
+        }
+        Err(e) => {
+            warnings.push(format!("the robot's model could not be loaded: {e}"));
+            None
+        }
+    };
+    for w in &warnings {
+        say(&format!("warning: {w}"));
+    }
+
+    // The start.
+    if let Some(q0) = scenario.q0 {
+        let d = jv(&state.q) - q0;
+        let j = d.iamax();
+        let dist = d[j].abs();
+        if dist > opts.q0_tolerance {
+            if !opts.move_to_start {
+                return Err(TeachError::NotAtStart {
+                    file: scenario.source.clone(),
+                    distance: dist,
+                    joint: scenario.model.joint_names()[j].clone(),
+                    q: state.q[j],
+                    q0: q0[j],
+                    tolerance: opts.q0_tolerance,
+                });
+            }
+            say(&format!("moving to q0 ({dist:.3} rad away at most)"));
+            move_to(&robot, &state, &q0.into(), &opts.stop).map_err(fr("move to start"))?;
+        }
+    }
+    let c = opts.collision;
+    robot
+        .set_collision_behavior_simple(c.joint, c.joint, c.cartesian, c.cartesian)
+        .map_err(fr("set_collision_behavior"))?;
+
+    // Anchor at the pose the robot stands in now.
+    let state = robot.read_once().map_err(fr("read state"))?;
+    let q_start = jv(&state.q);
+    let anchored = scenario.anchor(&q_start)?;
+    let (source, duration) = match motion {
+        Motion::Scenario => (
+            Source::Trajectory(anchored.trajectory.clone()),
+            opts.duration.unwrap_or(scenario.file.duration),
+        ),
+        Motion::Replay { path, speed } => {
+            let r = ReplayReference::new(
+                path,
+                anchored.start_position,
+                anchored.start_orientation,
+                *speed,
+            );
+            let d = opts.duration.unwrap_or(r.duration() + 0.5);
+            (Source::Replay(r), d)
+        }
+    };
+    let law = match opts.law {
+        LawChoice::Controller => Law::Controller(Box::new(
+            Controller::new(
+                scenario.model.clone(),
+                scenario.file.controller.clone(),
+                &anchored.obstacles,
+            )
+            .map_err(|source| TeachError::Controller {
+                file: scenario.source.clone(),
+                source,
+            })?,
+        )),
+        LawChoice::JointDamping(damping) => Law::JointDamping {
+            model: Box::new(scenario.model.clone()),
+            data: Box::new(Data::new(&scenario.model)),
+            damping,
+        },
+    };
+
+    let (producer, consumer) = rtrb::RingBuffer::<CycleRecord>::new(RING_CAPACITY);
+    let writer = Writer {
+        log: opts.out.join("log.csv"),
+        record: opts.record.clone(),
+        obstacles: anchored.obstacles.len(),
+    }
+    .start(consumer)?;
+    let dropped = Arc::new(AtomicU64::new(0));
+    say(&format!("torque control for {duration} s (Ctrl-C stops)"));
+    let mut cb = Callback {
+        law,
+        source,
+        obstacles: anchored.obstacles.clone(),
+        obstacle_velocities: anchored
+            .obstacle_velocities
+            .iter()
+            .map(|v| [v.x, v.y, v.z])
+            .collect(),
+        producer,
+        dropped: dropped.clone(),
+        stop: opts.stop.clone(),
+        duration,
+        first_ms: None,
+        f32_margin: version == FciVersion::V10,
+        finished: None,
+    };
+    let result = robot.control_torques(|s, _| cb.cycle(s), true, MAX_CUTOFF_FREQUENCY);
+    let finished = cb.finished;
+    drop(cb); // the producer: the writer drains what is left and ends
+    let stats = match writer.join() {
+        Ok(r) => r?,
+        Err(_) => {
+            return Err(TeachError::Io {
+                file: opts.out.join("log.csv").display().to_string(),
+                source: std::io::Error::other("the writer thread panicked"),
+            })
+        }
+    };
+    let error = result.err().map(fr("torque loop"));
+    let stop = match (&error, finished) {
+        (Some(_), _) => StopReason::Error,
+        (None, Some(FinishedBy::Stop)) => StopReason::CtrlC,
+        (None, _) => StopReason::Duration,
+    };
+    let summary = TeachSummary::new(
+        scenario,
+        opts,
+        version,
+        comparison,
+        warnings,
+        &stats,
+        dropped.load(Ordering::Relaxed),
+        stop,
+        error.as_ref(),
+    );
+    summary.write(&opts.out)?;
+    Ok(Session {
+        summary,
+        stats,
+        error,
+    })
+}
+
+/// Why the callback ended the motion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum FinishedBy {
+    Duration,
+    Stop,
+}
+
+/// The callback's state. [`Callback::cycle`] allocates nothing and does no I/O.
+struct Callback {
+    law: Law,
+    source: Source,
+    obstacles: Vec<safeteach::Obstacle>,
+    obstacle_velocities: Vec<[f64; 3]>,
+    producer: rtrb::Producer<CycleRecord>,
+    dropped: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+    duration: f64,
+    first_ms: Option<u64>,
+    f32_margin: bool,
+    finished: Option<FinishedBy>,
+}
+
+impl Callback {
+    fn cycle(&mut self, state: &RobotState) -> Torques {
+        let started = Instant::now();
+        let ms = state.time.as_millis();
+        let t0 = *self.first_ms.get_or_insert(ms);
+        let time = ms.saturating_sub(t0) as f64 * 1e-3;
+        if let Law::Controller(c) = &mut self.law {
+            // Moving obstacles: their pose at t and their velocity, every period.
+            for (i, v) in self.obstacle_velocities.iter().enumerate() {
+                if *v != [0.0; 3] {
+                    let moved = self.obstacles[i].translated(&(nalgebra::Vector3::from(*v) * time));
+                    let _ = c.set_obstacle(i, moved, *v);
+                }
+            }
+        }
+        let reference = self.source.at(time);
+        let out = self.law.step(
+            time,
+            &jv(&state.q),
+            &jv(&state.dq),
+            &jv(&state.tau_ext_hat_filtered),
+            &reference,
+        );
+        let command: [f64; 7] = out.tau_without_gravity.into();
+        // What franka-rs's limit_rate will make of it (the same function, the same f32 margin).
+        let mut max_rate = MAX_TORQUE_RATE;
+        if self.f32_margin {
+            for (m, t) in max_rate.iter_mut().zip(state.tau_J_d) {
+                *m -= f64::from(f32::EPSILON) * t.abs() / 2.0 / DELTA_T;
+            }
+        }
+        let sent = limit_rate_torques(&max_rate, &command, &state.tau_J_d).unwrap_or(command);
+        let finished = if self.stop.load(Ordering::Relaxed) {
+            Some(FinishedBy::Stop)
+        } else if time >= self.duration {
+            Some(FinishedBy::Duration)
+        } else {
+            None
+        };
+        let (tool_position, tool_orientation_xyzw) = self.law.tool_pose();
+        let record = CycleRecord {
+            time,
+            robot_time_ms: ms,
+            q: state.q,
+            dq: state.dq,
+            tau_ext: state.tau_ext_hat_filtered,
+            tau: out.tau.into(),
+            tau_command: command,
+            tau_sent: sent,
+            rate_limited: sent != command,
+            tool_position,
+            tool_orientation_xyzw,
+            success_rate: state.control_command_success_rate,
+            qp_ns: out.qp_ns,
+            callback_ns: u32::try_from(started.elapsed().as_nanos()).unwrap_or(u32::MAX),
+            step: out.step,
+        };
+        if self.producer.push(record).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        match finished {
+            Some(by) => {
+                self.finished = Some(by);
+                motion_finished(Torques::new(command))
+            }
+            None => Torques::new(command),
+        }
+    }
+}
+
+/// A minimum-jerk joint motion from the robot's `q` to `q0` (peak speed
+/// [`MOVE_TO_START_SPEED`], at least 1 s) with the robot's joint impedance controller.
+fn move_to(
+    robot: &Robot,
+    state: &RobotState,
+    q0: &[f64; 7],
+    stop: &AtomicBool,
+) -> franka::FrankaResult<()> {
+    let from = state.q;
+    let dmax = from
+        .iter()
+        .zip(q0)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    let total = (1.875 * dmax / MOVE_TO_START_SPEED).max(1.0);
+    let mut t = 0.0;
+    robot.control_joint_positions(
+        |_, period| {
+            t += period.as_secs_f64();
+            let tau = (t / total).clamp(0.0, 1.0);
+            let s = tau.powi(3) * (10.0 - 15.0 * tau + 6.0 * tau * tau);
+            let q: [f64; 7] = std::array::from_fn(|j| from[j] + (q0[j] - from[j]) * s);
+            if tau >= 1.0 || stop.load(Ordering::Relaxed) {
+                motion_finished(JointPositions::new(q))
+            } else {
+                JointPositions::new(q)
+            }
+        },
+        ControllerMode::JointImpedance,
+        true,
+        MAX_CUTOFF_FREQUENCY,
+    )
+}
