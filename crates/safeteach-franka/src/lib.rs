@@ -18,6 +18,7 @@
 //! exit statuses and the loopback tests against franka-sim.
 
 pub mod error;
+pub mod franka_sim;
 pub mod law;
 pub mod model_check;
 pub mod plan;

@@ -199,22 +199,17 @@ pub fn run(
 
     // The start.
     if let Some(q0) = scenario.q0 {
-        let d = jv(&state.q) - q0;
-        let j = d.iamax();
-        let dist = d[j].abs();
-        if dist > opts.q0_tolerance {
+        if let Err(e) = not_at_start(scenario, &state, &q0, opts.q0_tolerance) {
             if !opts.move_to_start {
-                return Err(TeachError::NotAtStart {
-                    file: scenario.source.clone(),
-                    distance: dist,
-                    joint: scenario.model.joint_names()[j].clone(),
-                    q: state.q[j],
-                    q0: q0[j],
-                    tolerance: opts.q0_tolerance,
-                });
+                return Err(e);
             }
+            let dist = (jv(&state.q) - q0).amax();
             say(&format!("moving to q0 ({dist:.3} rad away at most)"));
             move_to(&robot, &state, &q0.into(), &opts.stop).map_err(fr("move to start"))?;
+            let after = robot.read_once().map_err(fr("read state"))?;
+            if !opts.stop.load(Ordering::Relaxed) {
+                not_at_start(scenario, &after, &q0, opts.q0_tolerance)?;
+            }
         }
     }
     let c = opts.collision;
@@ -414,6 +409,28 @@ impl Callback {
             None => Torques::new(command),
         }
     }
+}
+
+/// `Err(NotAtStart)` when the robot's `q` is farther than `tolerance` from `q0` on any joint.
+fn not_at_start(
+    scenario: &TeachScenario,
+    state: &RobotState,
+    q0: &JointVec<7>,
+    tolerance: f64,
+) -> Result<(), TeachError> {
+    let d = jv(&state.q) - q0;
+    let j = d.iamax();
+    if d[j].abs() <= tolerance {
+        return Ok(());
+    }
+    Err(TeachError::NotAtStart {
+        file: scenario.source.clone(),
+        distance: d[j].abs(),
+        joint: scenario.model.joint_names()[j].clone(),
+        q: state.q[j],
+        q0: q0[j],
+        tolerance,
+    })
 }
 
 /// A minimum-jerk joint motion from the robot's `q` to `q0` (peak speed

@@ -1,0 +1,204 @@
+//! The loop against franka-sim over loopback (FCI v10, the real FCI's motion limits enforced).
+//!
+//! What this proves: the protocol (connect, state, torque commands, `motion_finished`), that the
+//! commands keep the FCI's limits (torque rate, joint velocity, acceleration, jerk: franka-sim
+//! aborts on any of them and logs it), the filter in the loop, and the errors. What it does not:
+//! timing on a real-time kernel (the server runs on an ordinary one, below real time under load),
+//! the real robot's friction and its external-torque estimate (franka-sim reports τ̂_ext = 0).
+//!
+//! The tests run one at a time (one server each; the machine has two cores). They skip, with a
+//! printed message, only when franka-sim cannot be installed.
+
+use safeteach_franka::franka_sim::{prepare, FrankaSim};
+use safeteach_franka::law::LawChoice;
+use safeteach_franka::summary::StopReason;
+use safeteach_franka::{exit, run, Motion, TeachError, TeachOptions, TeachScenario};
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::sync::Mutex;
+use std::time::Duration;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// franka-sim's start pose (its idle hold keeps the arm there).
+const SIM_START: [f64; 7] = [0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785];
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("safeteach-loopback-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A server for one test, or `None` (with the reason printed) when franka-sim cannot be had.
+fn server(dir: &std::path::Path) -> Option<FrankaSim> {
+    let p = match prepare() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("skipping: franka-sim cannot be installed here: {e}");
+            return None;
+        }
+    };
+    Some(FrankaSim::start(&p, &dir.join("server.log")).expect("franka-sim starts"))
+}
+
+fn options(sim: &FrankaSim, out: &std::path::Path, law: LawChoice) -> TeachOptions {
+    let mut o = TeachOptions::new(&sim.address(), out.to_path_buf());
+    o.realtime = franka::RealtimeConfig::Ignore;
+    o.law = law;
+    o
+}
+
+const HOLD: &str = r#"
+name = "hold"
+duration = 2.0
+[robot]
+model = "fr3"
+"#;
+
+/// Rows of a log.csv and the column count of each.
+fn log_rows(out: &std::path::Path) -> (usize, Vec<usize>) {
+    let text = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').count();
+    (header, lines.map(|l| l.split(',').count()).collect())
+}
+
+/// Plumbing (joint damping, not the controller): 2 s of torque control, every cycle logged, no
+/// reflex, a complete log.
+#[test]
+fn plumbing_loop_logs_every_cycle() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = out_dir("plumbing");
+    let Some(sim) = server(&out) else { return };
+    let sc = TeachScenario::from_str(HOLD, "hold.toml", None).unwrap();
+    let mut said = Vec::new();
+    let opts = options(&sim, &out, LawChoice::JointDamping(2.0));
+    let s = run(&sc, &Motion::Scenario, &opts, &mut |m| {
+        said.push(m.to_string())
+    })
+    .unwrap();
+    assert!(s.error.is_none(), "{:?}", s.error);
+    assert_eq!(s.summary.stop, StopReason::Duration);
+    assert_eq!(sim.reflex_lines(), Vec::<String>::new());
+    // At least 2 s of robot time (the callback ends at t ≥ 2 s).
+    assert!(s.summary.duration_s >= 2.0, "{}", s.summary.duration_s);
+    assert!(s.summary.logged_share >= 0.99, "{:?}", s.summary);
+    assert_eq!(s.summary.dropped, 0);
+    let (header, rows) = log_rows(&out);
+    assert_eq!(rows.len() as u64, s.summary.logged);
+    assert!(rows.iter().all(|&c| c == header));
+    // The model check ran against the model franka-sim serves (its hand-less FR3 URDF).
+    let mc = s.summary.model_check.expect("franka-sim serves a model");
+    assert!(mc.agrees, "{mc:?} {said:?}");
+    assert!(out.join("summary.json").exists() && out.join("report.html").exists());
+}
+
+/// Ctrl-C (the stop flag the handler raises) mid-run ends the motion with `motion_finished`:
+/// no error, the robot takes no reflex, and it accepts the next motion.
+#[test]
+fn ctrl_c_stops_cleanly() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = out_dir("ctrlc");
+    let Some(sim) = server(&out) else { return };
+    let sc = TeachScenario::from_str(&HOLD.replace("2.0", "30.0"), "hold.toml", None).unwrap();
+    let opts = options(&sim, &out, LawChoice::JointDamping(2.0));
+    let stop = opts.stop.clone();
+    let raiser = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(2500));
+        stop.store(true, Ordering::Relaxed);
+    });
+    let s = run(&sc, &Motion::Scenario, &opts, &mut |_| {}).unwrap();
+    raiser.join().unwrap();
+    assert!(s.error.is_none(), "{:?}", s.error);
+    assert_eq!(s.summary.stop, StopReason::CtrlC);
+    assert!(s.summary.duration_s < 29.0);
+    assert_eq!(sim.reflex_lines(), Vec::<String>::new());
+    // The robot takes the next motion.
+    let again = out_dir("ctrlc-again");
+    let mut o2 = options(&sim, &again, LawChoice::JointDamping(2.0));
+    o2.duration = Some(0.3);
+    let s2 = run(&sc, &Motion::Scenario, &o2, &mut |_| {}).unwrap();
+    assert!(s2.error.is_none(), "{:?}", s2.error);
+}
+
+/// The server killed mid-run: a clear error (connection lost, exit status 4) and a complete log.
+#[test]
+fn server_killed_mid_run_gives_a_clear_error_and_a_complete_log() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = out_dir("killed");
+    let Some(sim) = server(&out) else { return };
+    let sc = TeachScenario::from_str(&HOLD.replace("2.0", "30.0"), "hold.toml", None).unwrap();
+    let opts = options(&sim, &out, LawChoice::JointDamping(2.0));
+    let sim = std::sync::Arc::new(Mutex::new(sim));
+    let killer = {
+        let sim = sim.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(2000));
+            sim.lock().unwrap().kill();
+        })
+    };
+    let s = run(&sc, &Motion::Scenario, &opts, &mut |_| {}).unwrap();
+    killer.join().unwrap();
+    let e = s.error.expect("the motion ends with an error");
+    assert!(matches!(e, TeachError::Connection { .. }), "{e:?}");
+    assert_eq!(e.exit_status(), exit::CONNECTION);
+    assert!(
+        e.to_string().contains("connection lost during torque loop"),
+        "{e}"
+    );
+    assert_eq!(s.summary.stop, StopReason::Error);
+    assert_eq!(s.summary.exit_status, exit::CONNECTION);
+    let (header, rows) = log_rows(&out);
+    // The loop ran (franka-sim may run below real time: fewer than 2000 cycles in 2 s).
+    assert!(rows.len() >= 100, "{}", rows.len());
+    assert_eq!(rows.len() as u64, s.summary.logged);
+    assert!(rows.iter().all(|&c| c == header), "a truncated row");
+}
+
+/// A `q0` farther than the tolerance is refused before anything moves; `--move-to-start`
+/// moves there with a joint motion, then the loop starts from q0.
+#[test]
+fn start_check_refuses_then_moves_to_q0() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = out_dir("q0");
+    let Some(sim) = server(&out) else { return };
+    let mut q0 = SIM_START;
+    q0[0] += 0.3;
+    q0[3] += 0.2;
+    let text = HOLD.replace("model = \"fr3\"", &format!("model = \"fr3\"\nq0 = {q0:?}"));
+    let sc = TeachScenario::from_str(&text, "q0.toml", None).unwrap();
+    let mut opts = options(&sim, &out, LawChoice::JointDamping(2.0));
+    opts.duration = Some(0.5);
+    let e = run(&sc, &Motion::Scenario, &opts, &mut |_| {}).unwrap_err();
+    assert_eq!(e.exit_status(), exit::INPUT);
+    let m = e.to_string();
+    assert!(
+        m.contains("q0.toml") && m.contains("robot.q0") && m.contains("joint1"),
+        "{m}"
+    );
+    assert!(m.contains("--move-to-start"), "{m}");
+    opts.move_to_start = true;
+    let s = run(&sc, &Motion::Scenario, &opts, &mut |_| {}).unwrap();
+    assert!(s.error.is_none(), "{:?}", s.error);
+    assert_eq!(sim.reflex_lines(), Vec::<String>::new());
+    let text = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    let first: Vec<f64> = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .skip(1)
+        .take(7)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    for j in 0..7 {
+        // The session checks the start again after the motion: within the start tolerance.
+        assert!(
+            (first[j] - q0[j]).abs() <= opts.q0_tolerance,
+            "joint {j}: {} vs {}",
+            first[j],
+            q0[j]
+        );
+    }
+}
