@@ -8,13 +8,15 @@
 //! Errors are printed as one line `error: <message>: <cause>: …` and never as a panic.
 //! Exit codes: 0 success; 2 usage or input error (clap's own errors, and every error a command
 //! returns unless marked otherwise); 1 a runtime failure, i.e. an error whose chain contains a
-//! [`RuntimeFailure`] (see [`runtime_failure`]).
+//! [`RuntimeFailure`] (see [`runtime_failure`]); `teach` and `replay` give their own statuses
+//! through [`ExitWith`] (3 a robot error or reflex, 4 a lost connection; docs/franka.md).
 
 mod common;
 mod dynamics;
 mod simulate;
 mod sweep;
 mod sweep_merge;
+mod teach;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -37,6 +39,11 @@ enum Command {
     Simulate(simulate::Args),
     /// Monte-Carlo sweep: many runs with parameters drawn from the scenario's [sweep] table.
     Sweep(sweep::Args),
+    /// Teach on a Franka robot (or franka-sim) through franka-rs: the scenario's filter in the
+    /// 1 kHz torque loop; log, summary, report and, with --record, the taught path.
+    Teach(teach::Args),
+    /// Replay a taught path on the robot under the filter.
+    Replay(teach::ReplayArgs),
 }
 
 /// The command run when none is given (`cargo run --release` with no arguments): the paper's
@@ -55,6 +62,8 @@ fn run(command: Option<Command>) -> anyhow::Result<()> {
         Some(Command::Dynamics(args)) => dynamics::run(&args),
         Some(Command::Sweep(args)) => sweep::run(&args),
         Some(Command::Simulate(args)) => simulate::run(&args),
+        Some(Command::Teach(args)) => teach::run(&args),
+        Some(Command::Replay(args)) => teach::replay(&args),
     }
 }
 
@@ -76,11 +85,23 @@ pub fn runtime_failure(message: impl std::fmt::Display) -> anyhow::Error {
     anyhow::Error::new(RuntimeFailure).context(message.to_string())
 }
 
+/// Marks an error with its own exit status (`teach`, `replay`: docs/franka.md).
+#[derive(Debug)]
+pub struct ExitWith(pub u8);
+
+impl std::fmt::Display for ExitWith {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "exit status {}", self.0)
+    }
+}
+
+impl std::error::Error for ExitWith {}
+
 /// Prints an error chain on one line, without the `RuntimeFailure` marker.
 fn report(e: &anyhow::Error) -> String {
     let parts: Vec<String> = e
         .chain()
-        .filter(|c| !c.is::<RuntimeFailure>())
+        .filter(|c| !c.is::<RuntimeFailure>() && !c.is::<ExitWith>())
         .map(|c| c.to_string())
         .collect();
     format!("error: {}", parts.join(": "))
@@ -114,7 +135,9 @@ fn main() -> ExitCode {
                 return ExitCode::SUCCESS;
             }
             eprintln!("{}", report(&e));
-            if e.chain().any(|c| c.is::<RuntimeFailure>()) {
+            if let Some(ExitWith(status)) = e.chain().find_map(|c| c.downcast_ref::<ExitWith>()) {
+                ExitCode::from(*status)
+            } else if e.chain().any(|c| c.is::<RuntimeFailure>()) {
                 ExitCode::from(1)
             } else {
                 ExitCode::from(2)

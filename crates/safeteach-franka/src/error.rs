@@ -60,7 +60,7 @@ pub enum TeachError {
         tolerance: f64,
     },
     /// The robot could not be reached, or the connection broke.
-    #[error("robot {address}: connection lost during {during}: {message}")]
+    #[error("robot {address}: the connection failed during {during}: {message}")]
     Connection {
         /// Robot address.
         address: String,

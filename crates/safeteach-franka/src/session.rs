@@ -466,3 +466,13 @@ fn move_to(
         MAX_CUTOFF_FREQUENCY,
     )
 }
+
+/// A flag raised by SIGINT (Ctrl-C) and SIGTERM, for [`TeachOptions::stop`]. The handler only
+/// stores to the flag (signal-hook's `flag::register`); the callback reads it every cycle.
+pub fn stop_on_signals() -> std::io::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    Ok(stop)
+}

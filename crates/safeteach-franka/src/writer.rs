@@ -277,3 +277,31 @@ impl Writer {
         }))
     }
 }
+
+/// The joint positions `q1…q7` of every row of a robot `log.csv` (for checks that recompute
+/// the tool's path from the measured `q`). `Err` names the line that does not parse.
+pub fn read_logged_q(log: &Path) -> Result<Vec<[f64; 7]>, String> {
+    let text = std::fs::read_to_string(log).map_err(|e| format!("{}: {e}", log.display()))?;
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let q1 = head
+        .iter()
+        .position(|c| *c == "q1")
+        .ok_or_else(|| format!("{}: no column q1", log.display()))?;
+    lines
+        .enumerate()
+        .map(|(k, l)| {
+            let v: Vec<f64> = l
+                .split(',')
+                .skip(q1)
+                .take(7)
+                .map(|x| {
+                    x.parse()
+                        .map_err(|_| format!("{}: line {}: `{x}`", log.display(), k + 2))
+                })
+                .collect::<Result<_, _>>()?;
+            v.try_into()
+                .map_err(|_| format!("{}: line {}: fewer than 7 joints", log.display(), k + 2))
+        })
+        .collect()
+}

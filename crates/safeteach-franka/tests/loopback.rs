@@ -12,6 +12,7 @@
 use safeteach_franka::franka_sim::{prepare, FrankaSim};
 use safeteach_franka::law::LawChoice;
 use safeteach_franka::summary::StopReason;
+use safeteach_franka::writer::read_logged_q;
 use safeteach_franka::{exit, run, Motion, TeachError, TeachOptions, TeachScenario};
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -144,7 +145,8 @@ fn server_killed_mid_run_gives_a_clear_error_and_a_complete_log() {
     assert!(matches!(e, TeachError::Connection { .. }), "{e:?}");
     assert_eq!(e.exit_status(), exit::CONNECTION);
     assert!(
-        e.to_string().contains("connection lost during torque loop"),
+        e.to_string()
+            .contains("the connection failed during torque loop"),
         "{e}"
     );
     assert_eq!(s.summary.stop, StopReason::Error);
@@ -182,16 +184,7 @@ fn start_check_refuses_then_moves_to_q0() {
     let s = run(&sc, &Motion::Scenario, &opts, &mut |_| {}).unwrap();
     assert!(s.error.is_none(), "{:?}", s.error);
     assert_eq!(sim.reflex_lines(), Vec::<String>::new());
-    let text = std::fs::read_to_string(out.join("log.csv")).unwrap();
-    let first: Vec<f64> = text
-        .lines()
-        .nth(1)
-        .unwrap()
-        .split(',')
-        .skip(1)
-        .take(7)
-        .map(|x| x.parse().unwrap())
-        .collect();
+    let first = read_logged_q(&out.join("log.csv")).unwrap()[0];
     for j in 0..7 {
         // The session checks the start again after the motion: within the start tolerance.
         assert!(

@@ -1,0 +1,278 @@
+//! `safeteach teach` and `safeteach replay` end to end against franka-sim on loopback (FCI v10,
+//! the real FCI's motion limits enforced, `FRANKA_REALTIME=ignore`): a real SIGINT mid-run, the
+//! server killed mid-run, the taught path recorded and replayed, and the filter in the loop (a
+//! reference straight through a sphere). The server log is checked for reflexes every time.
+//!
+//! One test at a time (one server each; two cores). They skip with a printed message only when
+//! franka-sim cannot be installed (`.ci/run` installs it).
+
+use safeteach_dynamics::{forward_kinematics, Data, JointVec};
+use safeteach_franka::franka_sim::{prepare, FrankaSim};
+use safeteach_franka::writer::read_logged_q;
+use safeteach_franka::TeachScenario;
+use serde_json::Value;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{root, text};
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn tmp(name: &str) -> PathBuf {
+    common::tmp("teach_cli", name)
+}
+
+fn server(dir: &Path) -> Option<FrankaSim> {
+    match prepare() {
+        Ok(p) => Some(FrankaSim::start(&p, &dir.join("server.log")).expect("franka-sim starts")),
+        Err(e) => {
+            eprintln!("skipping: franka-sim cannot be installed here: {e}");
+            None
+        }
+    }
+}
+
+fn teach_cmd(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_safeteach"));
+    c.args(args)
+        .current_dir(root())
+        .env("FRANKA_REALTIME", "ignore")
+        .stdin(Stdio::null());
+    c
+}
+
+fn output(c: &mut Command) -> Output {
+    c.output().expect("cannot run safeteach")
+}
+
+/// Spawns `safeteach` and waits until its stderr says the torque loop started; the rest of
+/// stderr is collected by a thread.
+fn spawn_until_loop(c: &mut Command) -> (Child, std::thread::JoinHandle<String>) {
+    let mut child = c
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut seen = String::new();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let mut line = String::new();
+        if err.read_line(&mut line).unwrap() == 0 || Instant::now() > deadline {
+            panic!("safeteach ended before its torque loop: {seen}");
+        }
+        seen.push_str(&line);
+        if line.contains("torque control for") {
+            break;
+        }
+    }
+    let rest = std::thread::spawn(move || {
+        let mut rest = String::new();
+        for l in err.lines().map_while(Result::ok) {
+            rest.push_str(&l);
+            rest.push('\n');
+        }
+        seen + &rest
+    });
+    (child, rest)
+}
+
+fn summary(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+const HOLD: &str = r#"
+name = "hold"
+duration = 30.0
+[robot]
+model = "fr3"
+"#;
+
+/// A real SIGINT mid-run ends the motion cleanly (exit 0, `ctrl_c`, no reflex); the taught
+/// path and the scenario beside it are written and read back by `replay`. Plumbing: the
+/// joint-damping law (the hidden switch of the plumbing tests), not the controller.
+#[test]
+fn sigint_stops_cleanly_and_the_recording_replays() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tmp("sigint");
+    let Some(sim) = server(&dir) else { return };
+    let sc = dir.join("hold.toml");
+    std::fs::write(&sc, HOLD).unwrap();
+    let rec = dir.join("taught.csv");
+    let out = dir.join("out");
+    let addr = sim.address();
+    let (child, stderr) = spawn_until_loop(&mut teach_cmd(&[
+        "teach",
+        sc.to_str().unwrap(),
+        "--robot",
+        &addr,
+        "--out",
+        out.to_str().unwrap(),
+        "--record",
+        rec.to_str().unwrap(),
+        "--plumbing-joint-damping",
+        "2",
+    ]));
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr.join().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{err}\n{}", text(&o.stdout));
+    let s = summary(&out);
+    assert_eq!(s["stop"], "ctrl_c");
+    assert_eq!(s["exit_status"], 0);
+    assert_eq!(sim.reflex_lines(), Vec::<String>::new());
+    let taught = std::fs::read_to_string(&rec).unwrap();
+    assert_eq!(
+        taught.lines().next().unwrap(),
+        "t,q1,q2,q3,q4,q5,q6,q7,x,y,z,qx,qy,qz,qw"
+    );
+    assert_eq!(
+        taught.lines().count() as u64 - 1,
+        s["logged"].as_u64().unwrap()
+    );
+    assert!(dir.join("taught.csv.scenario.toml").exists());
+    // Replay reads the path and the scenario beside it.
+    let o = output(&mut teach_cmd(&[
+        "replay",
+        rec.to_str().unwrap(),
+        "--robot",
+        &addr,
+        "--out",
+        dir.join("replay").to_str().unwrap(),
+        "--plumbing-joint-damping",
+        "2",
+        "--speed",
+        "4",
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    assert_eq!(sim.reflex_lines(), Vec::<String>::new());
+}
+
+/// The server killed mid-run: exit status 4, a message naming the lost connection, and a
+/// complete log (every row whole, the summary written).
+#[test]
+fn server_killed_exits_4_with_a_complete_log() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tmp("killed");
+    let Some(mut sim) = server(&dir) else { return };
+    let sc = dir.join("hold.toml");
+    std::fs::write(&sc, HOLD).unwrap();
+    let out = dir.join("out");
+    let (child, stderr) = spawn_until_loop(&mut teach_cmd(&[
+        "teach",
+        sc.to_str().unwrap(),
+        "--robot",
+        &sim.address(),
+        "--out",
+        out.to_str().unwrap(),
+        "--plumbing-joint-damping",
+        "2",
+    ]));
+    std::thread::sleep(Duration::from_millis(1500));
+    sim.kill();
+    let o = child.wait_with_output().unwrap();
+    let err = stderr.join().unwrap();
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains("error: robot 127.0.0.1:")
+            && err.contains("connection failed during torque loop"),
+        "{err}"
+    );
+    let s = summary(&out);
+    assert_eq!(s["exit_status"], 4);
+    let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    let width = log.lines().next().unwrap().split(',').count();
+    assert!(log.lines().skip(1).all(|l| l.split(',').count() == width));
+    assert_eq!(
+        log.lines().count() as u64 - 1,
+        s["logged"].as_u64().unwrap()
+    );
+}
+
+/// No robot there: exit status 4 before anything else; a bad scenario: exit status 2.
+#[test]
+fn unreachable_robot_and_bad_scenario() {
+    let o = output(&mut teach_cmd(&[
+        "teach",
+        "scenarios/fr3_sphere.toml",
+        "--robot",
+        "127.0.0.1:9",
+        "--out",
+        tmp("unreachable").to_str().unwrap(),
+    ]));
+    assert_eq!(o.status.code(), Some(4), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("robot 127.0.0.1:9: the connection failed during connect"));
+    let o = output(&mut teach_cmd(&[
+        "teach",
+        "scenarios/egg.toml",
+        "--robot",
+        "127.0.0.1:9",
+    ]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("scenarios/egg.toml: `robot.model`"),
+        "{}",
+        text(&o.stderr)
+    );
+}
+
+/// Tool distances to `center`, recomputed from the logged `q` with the scenario's model.
+fn distances(qs: &[[f64; 7]], sc: &TeachScenario, center: &nalgebra::Vector3<f64>) -> Vec<f64> {
+    let mut data = Data::new(&sc.model);
+    qs.iter()
+        .map(|q| {
+            forward_kinematics(&sc.model, &mut data, &JointVec::<7>::from(*q));
+            (data.o_t_ee.translation.vector - center).norm()
+        })
+        .collect()
+}
+
+/// The acceptance test: a reference straight through a sphere. Exit 0, ≥ 99 % of the cycles
+/// logged, the tool stops at D_s (≥ D_s − 1 mm recomputed from the logged q), the constraint
+/// active, no reflex in the server log.
+#[test]
+#[ignore = "needs Controller<7> (Controller::<7>::new returns UnsupportedDof until it lands)"]
+fn reference_through_a_sphere_stops_at_d_s_without_a_reflex() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tmp("sphere");
+    let Some(sim) = server(&dir) else { return };
+    let out = dir.join("out");
+    let o = output(&mut teach_cmd(&[
+        "teach",
+        "scenarios/fr3_sphere.toml",
+        "--robot",
+        &sim.address(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}{}",
+        text(&o.stderr),
+        text(&o.stdout)
+    );
+    assert_eq!(sim.reflex_lines(), Vec::<String>::new());
+    let s = summary(&out);
+    assert!(s["logged_share"].as_f64().unwrap() >= 0.99, "{s}");
+    assert!(s["active_steps"].as_u64().unwrap() > 0, "{s}");
+    let sc = TeachScenario::from_path(&root().join("scenarios/fr3_sphere.toml")).unwrap();
+    // The sphere is placed from the tool's start position: the first logged q.
+    let qs = read_logged_q(&out.join("log.csv")).unwrap();
+    let (p0, _) = sc.tool_pose(&JointVec::<7>::from(qs[0]));
+    let center = p0 + nalgebra::Vector3::new(0.0, 0.15, 0.0);
+    let d = distances(&qs, &sc, &center);
+    let min = d.iter().copied().fold(f64::INFINITY, f64::min);
+    // The verdict's limit: 1 mm inside D_s = 0.05 m.
+    assert!(min >= 0.05 - 1e-3, "closest {min} m");
+}
