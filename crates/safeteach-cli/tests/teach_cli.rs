@@ -8,6 +8,7 @@
 
 use safeteach_dynamics::{forward_kinematics, Data, JointVec};
 use safeteach_franka::franka_sim::{prepare, FrankaSim};
+use safeteach_franka::replay::{ReplayReference, TaughtPath};
 use safeteach_franka::writer::read_logged_q;
 use safeteach_franka::TeachScenario;
 use serde_json::Value;
@@ -241,7 +242,6 @@ fn distances(qs: &[[f64; 7]], sc: &TeachScenario, center: &nalgebra::Vector3<f64
 /// logged, the tool stops at D_s (≥ D_s − 1 mm recomputed from the logged q), the constraint
 /// active, no reflex in the server log.
 #[test]
-#[ignore = "needs Controller<7> (Controller::<7>::new returns UnsupportedDof until it lands)"]
 fn reference_through_a_sphere_stops_at_d_s_without_a_reflex() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tmp("sphere");
@@ -254,6 +254,7 @@ fn reference_through_a_sphere_stops_at_d_s_without_a_reflex() {
         &sim.address(),
         "--out",
         out.to_str().unwrap(),
+        "--move-to-start",
     ]));
     assert_eq!(
         o.status.code(),
@@ -275,4 +276,130 @@ fn reference_through_a_sphere_stops_at_d_s_without_a_reflex() {
     let min = d.iter().copied().fold(f64::INFINITY, f64::min);
     // The verdict's limit: 1 mm inside D_s = 0.05 m.
     assert!(min >= 0.05 - 1e-3, "closest {min} m");
+}
+
+/// A straight line taught with the controller (no obstacle), recorded, and replayed.
+const LINE: &str = r#"
+name = "line"
+duration = 3.0
+[robot]
+model = "fr3"
+q0 = [0.0, -0.7853981633974483, 0.0, -2.356194490192345, 0.0, 1.5707963267948966, 0.7853981633974483]
+[[trajectory.waypoints]]
+time = 2.0
+offset = [0.0, 0.12, 0.0]
+"#;
+
+/// Teaches `LINE` with `--record` into `dir` and returns the taught path's file.
+fn teach_line(sim: &FrankaSim, dir: &Path) -> PathBuf {
+    let sc = dir.join("line.toml");
+    std::fs::write(&sc, LINE).unwrap();
+    let rec = dir.join("taught.csv");
+    let o = output(&mut teach_cmd(&[
+        "teach",
+        sc.to_str().unwrap(),
+        "--robot",
+        &sim.address(),
+        "--out",
+        dir.join("teach").to_str().unwrap(),
+        "--record",
+        rec.to_str().unwrap(),
+        "--move-to-start",
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    rec
+}
+
+/// Where no obstacle intervenes, the replayed tool path follows the taught one: after the
+/// approach, the tool at replay time T_a + s is within the tolerance of the taught tool at s.
+#[test]
+fn replay_follows_the_taught_path() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tmp("replay");
+    let Some(sim) = server(&dir) else { return };
+    let rec = teach_line(&sim, &dir);
+    let out = dir.join("replay");
+    let o = output(&mut teach_cmd(&[
+        "replay",
+        rec.to_str().unwrap(),
+        "--robot",
+        &sim.address(),
+        "--out",
+        out.to_str().unwrap(),
+        "--move-to-start",
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    assert_eq!(sim.reflex_lines(), Vec::<String>::new());
+    let path = TaughtPath::from_path(&rec).unwrap();
+    let sc = TeachScenario::from_path(&dir.join("taught.csv.scenario.toml")).unwrap();
+    let qs = read_logged_q(&out.join("log.csv")).unwrap();
+    let (p0, r0) = sc.tool_pose(&JointVec::<7>::from(qs[0]));
+    let replay = ReplayReference::new(&path, p0, r0, 1.0);
+    let taught = ReplayReference::new(
+        &path,
+        path.samples[0].position,
+        path.samples[0].orientation,
+        1.0,
+    );
+    let mut data = Data::new(&sc.model);
+    let mut worst: f64 = 0.0;
+    for (k, q) in qs.iter().enumerate() {
+        let t = k as f64 * 1e-3;
+        if t < replay.approach_time() {
+            continue;
+        }
+        forward_kinematics(&sc.model, &mut data, &JointVec::<7>::from(*q));
+        let s = t - replay.approach_time();
+        let at = taught.at(taught.approach_time() + s).position;
+        worst = worst.max((data.o_t_ee.translation.vector - at).norm());
+    }
+    // The taught tool lagged its reference by the impedance's tracking error, and the replayed
+    // tool lags the taught path by about as much: 12 cm taught in 2 s with K = 250 N/m lags by
+    // millimetres; 10 mm bounds it with room for the approach's residual.
+    assert!(worst <= 0.010, "the replay deviates by {worst} m");
+    eprintln!(
+        "replay deviation from the taught path: max {:.2} mm",
+        worst * 1e3
+    );
+}
+
+/// An obstacle added after teaching, on the taught path: the filter keeps the tool out during
+/// the replay (≥ D_s − 1 mm, recomputed from the logged q), the constraint active, no reflex.
+#[test]
+fn replay_with_an_obstacle_added_after_teaching_keeps_the_tool_out() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tmp("replay-obstacle");
+    let Some(sim) = server(&dir) else { return };
+    let rec = teach_line(&sim, &dir);
+    let path = TaughtPath::from_path(&rec).unwrap();
+    // A sphere centred on the taught path's midpoint, radius 3 cm.
+    let mid = path.samples[path.samples.len() / 2].position;
+    let sc_text = format!(
+        "{LINE}\n[[obstacles]]\nshape = \"sphere\"\ncenter = [{}, {}, {}]\nradius = 0.03\n",
+        mid.x, mid.y, mid.z
+    );
+    let sc_path = dir.join("line_obstacle.toml");
+    std::fs::write(&sc_path, sc_text).unwrap();
+    let out = dir.join("replay");
+    let o = output(&mut teach_cmd(&[
+        "replay",
+        rec.to_str().unwrap(),
+        "--scenario",
+        sc_path.to_str().unwrap(),
+        "--robot",
+        &sim.address(),
+        "--out",
+        out.to_str().unwrap(),
+        "--move-to-start",
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    assert_eq!(sim.reflex_lines(), Vec::<String>::new());
+    let s = summary(&out);
+    assert!(s["active_steps"].as_u64().unwrap() > 0, "{s}");
+    let sc = TeachScenario::from_path(&sc_path).unwrap();
+    let qs = read_logged_q(&out.join("log.csv")).unwrap();
+    let min = distances(&qs, &sc, &mid)
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
+    assert!(min >= 0.03 - 1e-3, "closest {min} m");
 }

@@ -476,3 +476,153 @@ pub fn stop_on_signals() -> std::io::Result<Arc<AtomicBool>> {
     }
     Ok(stop)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A sphere 10 mm from the tool at the start, a reference through it, a second sphere that
+    /// moves: the constrained path, the QP and `set_obstacle` all run in the measured cycles.
+    const NEAR: &str = r#"
+name = "near"
+duration = 3.0
+[robot]
+model = "fr3"
+[[obstacles]]
+shape = "sphere"
+center_from_start = [0.0, 0.06, 0.0]
+radius = 0.05
+[[obstacles]]
+shape = "sphere"
+center_from_start = [0.3, 0.0, 0.0]
+radius = 0.05
+velocity = [-0.01, 0.0, 0.0]
+[[trajectory.waypoints]]
+time = 2.0
+offset = [0.0, 0.2, 0.0]
+"#;
+
+    const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+    fn callback(law: LawChoice) -> (Callback, rtrb::Consumer<CycleRecord>) {
+        let sc = TeachScenario::from_str(NEAR, "near.toml", None).unwrap();
+        let a = sc.anchor(&JointVec::<7>::from(READY)).unwrap();
+        let law = match law {
+            LawChoice::Controller => Law::Controller(Box::new(
+                Controller::new(sc.model.clone(), sc.file.controller.clone(), &a.obstacles)
+                    .unwrap(),
+            )),
+            LawChoice::JointDamping(d) => Law::JointDamping {
+                model: Box::new(sc.model.clone()),
+                data: Box::new(Data::new(&sc.model)),
+                damping: d,
+            },
+        };
+        let (producer, consumer) = rtrb::RingBuffer::new(RING_CAPACITY);
+        let cb = Callback {
+            law,
+            source: Source::Trajectory(a.trajectory.clone()),
+            obstacles: a.obstacles.clone(),
+            obstacle_velocities: a
+                .obstacle_velocities
+                .iter()
+                .map(|v| [v.x, v.y, v.z])
+                .collect(),
+            producer,
+            dropped: Arc::new(AtomicU64::new(0)),
+            stop: Arc::new(AtomicBool::new(false)),
+            duration: 100.0,
+            first_ms: None,
+            f32_margin: true,
+            finished: None,
+        };
+        (cb, consumer)
+    }
+
+    /// States along a motion toward the sphere (the arm's q drifts, q̇ consistent with it);
+    /// `tau_J_d` is the last command, as the robot reports it.
+    fn states(n: usize) -> Vec<RobotState> {
+        (0..n)
+            .map(|k| {
+                let t = k as f64 * 1e-3;
+                let mut s = RobotState::default();
+                s.time = franka::Duration::from_millis(1000 + k as u64);
+                for j in 0..7 {
+                    s.q[j] = READY[j] + 0.05 * (t * (1.0 + j as f64 * 0.3)).sin();
+                    s.dq[j] = 0.05 * (1.0 + j as f64 * 0.3) * (t * (1.0 + j as f64 * 0.3)).cos();
+                    s.tau_ext_hat_filtered[j] = 0.2 * (j as f64 - 3.0);
+                }
+                s
+            })
+            .collect()
+    }
+
+    /// The callback allocates nothing: 3000 cycles of the controller (constrained, with a
+    /// moving obstacle) and of the plumbing law, under a counting allocator that is shown to
+    /// count.
+    #[test]
+    fn the_callback_allocates_nothing() {
+        let live = allocation_counter::measure(|| {
+            std::hint::black_box(vec![1u8; 16]);
+        });
+        assert_eq!(live.count_total, 1, "the counting allocator is not active");
+        let st = states(3000);
+        for law in [LawChoice::Controller, LawChoice::JointDamping(2.0)] {
+            let (mut cb, mut consumer) = callback(law);
+            let mut last = [0.0; 7];
+            let info = allocation_counter::measure(|| {
+                for s in &st {
+                    let mut s = s.clone();
+                    s.tau_J_d = last;
+                    last = cb.cycle(&s).tau_J;
+                }
+            });
+            assert_eq!(info.count_total, 0, "{law:?}: the callback allocated");
+            let mut constrained = 0;
+            let mut rows = 0;
+            while let Ok(r) = consumer.pop() {
+                rows += 1;
+                constrained += usize::from(r.step.is_some_and(|s| s.active()));
+            }
+            assert_eq!(rows, 3000);
+            if law == LawChoice::Controller {
+                assert!(
+                    constrained > 100,
+                    "the sphere constrained {constrained} steps only"
+                );
+            }
+        }
+    }
+
+    /// The stop flag and the duration end the motion with `motion_finished`, and `limit_rate`
+    /// detection flags exactly the steps whose command rises faster than 1000 Nm/s.
+    #[test]
+    fn stop_duration_and_rate_detection() {
+        let (mut cb, mut consumer) = callback(LawChoice::JointDamping(2.0));
+        let mut s = RobotState::default();
+        s.time = franka::Duration::from_millis(5);
+        s.dq = [0.1; 7];
+        // −0.2 Nm against tau_J_d = 0: 200 Nm/s, within the limit.
+        let t = cb.cycle(&s);
+        assert!(!t.motion_finished);
+        assert!(!consumer.pop().unwrap().rate_limited);
+        // −2 Nm in one period: 2000 Nm/s, limited.
+        s.time = franka::Duration::from_millis(6);
+        s.dq = [1.0; 7];
+        cb.cycle(&s);
+        let r = consumer.pop().unwrap();
+        assert!(r.rate_limited);
+        assert!((r.tau_sent[0] - (-1.0)).abs() < 1e-5, "{:?}", r.tau_sent);
+        cb.stop.store(true, Ordering::Relaxed);
+        s.time = franka::Duration::from_millis(7);
+        assert!(cb.cycle(&s).motion_finished);
+        assert_eq!(cb.finished, Some(FinishedBy::Stop));
+        let (mut cb, _c) = callback(LawChoice::JointDamping(2.0));
+        cb.duration = 0.002;
+        for (k, done) in [(10, false), (11, false), (12, true)] {
+            s.time = franka::Duration::from_millis(k);
+            assert_eq!(cb.cycle(&s).motion_finished, done, "at {k} ms");
+        }
+        assert_eq!(cb.finished, Some(FinishedBy::Duration));
+    }
+}
