@@ -10,8 +10,8 @@ use crate::replay::{ReplayReference, TaughtPath};
 use crate::summary::{StopReason, TeachSummary};
 use crate::writer::{Writer, WriterStats};
 use franka::{
-    limit_rate_torques, motion_finished, ControllerMode, FciVersion, JointPositions,
-    RealtimeConfig, Robot, RobotState, Torques, DELTA_T, MAX_CUTOFF_FREQUENCY, MAX_TORQUE_RATE,
+    limit_rate_torques, motion_finished, FciVersion, RealtimeConfig, Robot, RobotState, Torques,
+    DELTA_T, MAX_CUTOFF_FREQUENCY, MAX_TORQUE_RATE,
 };
 use safeteach::{Controller, Reference};
 use safeteach_dynamics::{Data, JointVec};
@@ -433,8 +433,18 @@ fn not_at_start(
     })
 }
 
+/// Joint stiffness of the motion to `q0` (Nm/rad): libfranka's joint impedance example's.
+pub const MOVE_TO_START_STIFFNESS: [f64; 7] = [600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0];
+/// Its joint damping (Nm s/rad).
+pub const MOVE_TO_START_DAMPING: [f64; 7] = [50.0, 50.0, 50.0, 20.0, 20.0, 20.0, 10.0];
+/// How long the motion to `q0` holds the end point before it finishes (s).
+pub const MOVE_TO_START_HOLD: f64 = 0.5;
+
 /// A minimum-jerk joint motion from the robot's `q` to `q0` (peak speed
-/// [`MOVE_TO_START_SPEED`], at least 1 s) with the robot's joint impedance controller.
+/// [`MOVE_TO_START_SPEED`], at least 1 s), tracked by a joint impedance in torque mode (the robot
+/// compensates gravity; `limit_rate` on), then held for [`MOVE_TO_START_HOLD`]. Torque mode keeps
+/// a late or lost packet from becoming a motion-generator discontinuity (the robot holds the
+/// last torque), which a joint position generator under load is not safe from.
 fn move_to(
     robot: &Robot,
     state: &RobotState,
@@ -448,20 +458,25 @@ fn move_to(
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
     let total = (1.875 * dmax / MOVE_TO_START_SPEED).max(1.0);
-    let mut t = 0.0;
-    robot.control_joint_positions(
-        |_, period| {
-            t += period.as_secs_f64();
-            let tau = (t / total).clamp(0.0, 1.0);
-            let s = tau.powi(3) * (10.0 - 15.0 * tau + 6.0 * tau * tau);
-            let q: [f64; 7] = std::array::from_fn(|j| from[j] + (q0[j] - from[j]) * s);
-            if tau >= 1.0 || stop.load(Ordering::Relaxed) {
-                motion_finished(JointPositions::new(q))
+    let mut first_ms = None;
+    robot.control_torques(
+        |s, _| {
+            let ms = s.time.as_millis();
+            let t = ms.saturating_sub(*first_ms.get_or_insert(ms)) as f64 * 1e-3;
+            let x = (t / total).clamp(0.0, 1.0);
+            let p = x.powi(3) * (10.0 - 15.0 * x + 6.0 * x * x);
+            let dp = 30.0 * x * x * (1.0 - x) * (1.0 - x) / total;
+            let tau: [f64; 7] = std::array::from_fn(|j| {
+                let (q_d, dq_d) = (from[j] + (q0[j] - from[j]) * p, (q0[j] - from[j]) * dp);
+                MOVE_TO_START_STIFFNESS[j] * (q_d - s.q[j])
+                    + MOVE_TO_START_DAMPING[j] * (dq_d - s.dq[j])
+            });
+            if t >= total + MOVE_TO_START_HOLD || stop.load(Ordering::Relaxed) {
+                motion_finished(Torques::new(tau))
             } else {
-                JointPositions::new(q)
+                Torques::new(tau)
             }
         },
-        ControllerMode::JointImpedance,
         true,
         MAX_CUTOFF_FREQUENCY,
     )
