@@ -55,6 +55,10 @@ pub struct Args {
     /// Do not draw the figures (the report is still written, without them).
     #[arg(long)]
     pub no_figures: bool,
+    /// Write the guided run's taught path (t, q and the tool pose at 1 kHz; CSV with a header,
+    /// docs/franka.md) to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
 }
 
 /// A directory name from a scenario name: letters, digits, `-`, `_` and `.` kept, the rest `_`.
@@ -242,6 +246,9 @@ pub fn run(args: &Args) -> Result<()> {
         });
         let (_, report) =
             write_figures_and_report(&out, &sim, &s, !args.no_figures).map_err(classify)?;
+        if let Some(r) = &args.record {
+            crate::teach::record_simulation(r, &sim, &sc.model)?;
+        }
         bar.set_position(100);
         Ok((s, report))
     })();

@@ -87,6 +87,34 @@ pub struct ReplayArgs {
     pub robot: RobotArgs,
 }
 
+/// Writes the taught path of a simulation's guided run (`simulate --record`): its `q` and the
+/// tool pose of `model` at every step.
+pub fn record_simulation(
+    path: &Path,
+    sim: &safeteach_sim::simulate::Simulation,
+    model: &safeteach_dynamics::Model<6>,
+) -> Result<()> {
+    use std::io::Write;
+    let write = || -> std::io::Result<()> {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+        writeln!(w, "{}", safeteach_franka::replay::header(6))?;
+        let mut data = safeteach_dynamics::Data::new(model);
+        for s in &sim.guided.samples {
+            safeteach_dynamics::forward_kinematics(model, &mut data, &s.q);
+            let q = nalgebra::UnitQuaternion::from_rotation_matrix(&data.o_t_ee.rotation).coords;
+            safeteach_franka::replay::write_row(
+                &mut w,
+                s.record.time,
+                s.q.as_slice(),
+                &data.o_t_ee.translation.vector.into(),
+                &[q.x, q.y, q.z, q.w],
+            )?;
+        }
+        w.flush()
+    };
+    write().with_context(|| format!("cannot write {}", path.display()))
+}
+
 /// `FILE.scenario.toml` beside a taught path.
 fn scenario_beside(file: &Path) -> PathBuf {
     let mut s = file.as_os_str().to_owned();

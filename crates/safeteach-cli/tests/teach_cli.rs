@@ -403,3 +403,41 @@ fn replay_with_an_obstacle_added_after_teaching_keeps_the_tool_out() {
         .fold(f64::INFINITY, f64::min);
     assert!(min >= 0.03 - 1e-3, "closest {min} m");
 }
+
+/// `simulate --record` writes the guided run's path: one row per step, the logged `q`, and
+/// the tool position the log has (the same forward kinematics).
+#[test]
+fn simulate_records_the_guided_path() {
+    let dir = tmp("simulate-record");
+    let rec = dir.join("egg.csv");
+    let o = output(&mut teach_cmd(&[
+        "simulate",
+        "--no-figures",
+        "--out",
+        dir.to_str().unwrap(),
+        "--record",
+        rec.to_str().unwrap(),
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    let path = TaughtPath::from_path(&rec).unwrap();
+    assert_eq!(path.dof, 6);
+    let log = std::fs::read_to_string(dir.join("log.csv")).unwrap();
+    let mut lines = log.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|c| *c == n).unwrap();
+    let (t, x, y, z) = (col("t"), col("rho_x"), col("rho_y"), col("rho_z"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    assert_eq!(rows.len(), path.samples.len());
+    for (r, s) in rows.iter().zip(&path.samples) {
+        assert_eq!(r[t] - rows[0][t], s.time);
+        // The same forward kinematics of the same q: equal to round-off.
+        let d = (s.position - nalgebra::Vector3::new(r[x], r[y], r[z])).norm();
+        assert!(d < 1e-12, "at t = {}: {d}", r[t]);
+    }
+}
