@@ -492,8 +492,10 @@ pub fn stop_on_signals() -> std::io::Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-#[cfg(test)]
-mod tests {
+/// The callback on recorded-like states without a robot, for its allocation test and its
+/// timing (`examples/callback_time.rs`). Not API.
+#[doc(hidden)]
+pub mod bench {
     use super::*;
 
     /// A sphere 10 mm from the tool at the start, a reference through it, a second sphere that
@@ -519,7 +521,7 @@ offset = [0.0, 0.2, 0.0]
 
     const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
-    fn callback(law: LawChoice) -> (Callback, rtrb::Consumer<CycleRecord>) {
+    pub fn callback(law: LawChoice) -> (Callback, rtrb::Consumer<CycleRecord>) {
         let sc = TeachScenario::from_str(NEAR, "near.toml", None).unwrap();
         let a = sc.anchor(&JointVec::<7>::from(READY)).unwrap();
         let law = match law {
@@ -556,7 +558,7 @@ offset = [0.0, 0.2, 0.0]
 
     /// States along a motion toward the sphere (the arm's q drifts, q̇ consistent with it);
     /// `tau_J_d` is the last command, as the robot reports it.
-    fn states(n: usize) -> Vec<RobotState> {
+    pub fn states(n: usize) -> Vec<RobotState> {
         (0..n)
             .map(|k| {
                 let t = k as f64 * 1e-3;
@@ -571,6 +573,30 @@ offset = [0.0, 0.2, 0.0]
             })
             .collect()
     }
+
+    /// Wall time of each of `n` cycles of the controller's callback (ns).
+    pub fn cycle_times(n: usize) -> Vec<u32> {
+        let (mut cb, mut consumer) = callback(LawChoice::Controller);
+        let mut last = [0.0; 7];
+        states(n)
+            .into_iter()
+            .map(|mut s| {
+                s.tau_J_d = last;
+                let t = Instant::now();
+                last = cb.cycle(&s).tau_J;
+                let ns = t.elapsed().as_nanos() as u32;
+                let _ = consumer.pop();
+                ns
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use super::bench::{callback, states};
 
     /// The callback allocates nothing: 3000 cycles of the controller (constrained, with a
     /// moving obstacle) and of the plumbing law, under a counting allocator that is shown to
