@@ -1,5 +1,6 @@
 //! At the start: the mass matrix and gravity of franka-rs's model of the robot (the model the
-//! robot serves) against the project's model, with a warning beyond the tolerance.
+//! robot serves) against the project's model, with a warning beyond the tolerance. franka-rs's
+//! model is the links' rigid-body model, so the project's is compared without its armature.
 
 use safeteach_dynamics::{forward_kinematics, gravity, mass_matrix, Data, JointVec, Model};
 
@@ -25,6 +26,8 @@ pub struct ModelComparison {
 impl ModelComparison {
     /// Compares the robot's `mass` (column-major 7×7) and `gravity` at `q` with `model`'s.
     pub fn new(model: &Model<7>, q: &JointVec<7>, mass: &[f64; 49], grav: &[f64; 7]) -> Self {
+        let links = model.with_armature(JointVec::<7>::zeros());
+        let model = links.as_ref().unwrap_or(model);
         let mut data = Data::new(model);
         forward_kinematics(model, &mut data, q);
         mass_matrix(model, &mut data);

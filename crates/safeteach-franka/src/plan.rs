@@ -20,6 +20,13 @@ use std::path::Path;
 /// The tool frame of the built-in `fr3` (the flange, `link8`, of the hand-less FR3 URDF).
 pub const FR3_TOOL_FRAME: &str = "link8";
 
+/// The reflected rotor inertia given to every joint of the controller's model (kg m²): the value
+/// of MuJoCo Menagerie's Panda and FR3 models (`dof_armature`), and of the franka-sim model the
+/// loopback tests build. URDF inertias describe the links only; without the rotor, joint 7's
+/// inertia (1.2e-4 kg m² at the FR3's flange) makes the rotational damping unstable at 1 ms
+/// (docs/math.md, "Rotor inertia").
+pub const FRANKA_ARMATURE: f64 = 0.1;
+
 /// A scenario file read for the robot (not yet anchored at a start pose).
 #[derive(Clone, Debug)]
 pub struct TeachScenario {
@@ -56,7 +63,7 @@ fn invalid(file: &str, field: &str, reason: String) -> TeachError {
     })
 }
 
-/// The 7-DoF model named by `robot.model`: `fr3` (the FR3 URDF that franka-rs bundles, tool
+/// The 7-DoF model named by `robot.model` (with [`FRANKA_ARMATURE`] on every joint): `fr3` (the FR3 URDF that franka-rs bundles, tool
 /// `link8` unless `robot.tool` names another frame), `panda7` (the built-in Panda with the hand),
 /// or a URDF path relative to `base` (with `robot.tool`).
 pub fn load_model(
@@ -128,7 +135,9 @@ pub fn load_model(
             )
         }
     };
-    model.map_err(|e| invalid(source, "robot.model", e.to_string()))
+    model
+        .and_then(|m| m.with_armature(JointVec::<7>::repeat(FRANKA_ARMATURE)))
+        .map_err(|e| invalid(source, "robot.model", e.to_string()))
 }
 
 impl TeachScenario {

@@ -327,7 +327,7 @@ enum FinishedBy {
 }
 
 /// The callback's state. [`Callback::cycle`] allocates nothing and does no I/O.
-struct Callback {
+pub(crate) struct Callback {
     law: Law,
     source: Source,
     obstacles: Vec<safeteach::Obstacle>,
@@ -521,7 +521,7 @@ offset = [0.0, 0.2, 0.0]
 
     const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
-    pub fn callback(law: LawChoice) -> (Callback, rtrb::Consumer<CycleRecord>) {
+    pub(crate) fn callback(law: LawChoice) -> (Callback, rtrb::Consumer<CycleRecord>) {
         let sc = TeachScenario::from_str(NEAR, "near.toml", None).unwrap();
         let a = sc.anchor(&JointVec::<7>::from(READY)).unwrap();
         let law = match law {
@@ -558,7 +558,7 @@ offset = [0.0, 0.2, 0.0]
 
     /// States along a motion toward the sphere (the arm's q drifts, q̇ consistent with it);
     /// `tau_J_d` is the last command, as the robot reports it.
-    pub fn states(n: usize) -> Vec<RobotState> {
+    pub(crate) fn states(n: usize) -> Vec<RobotState> {
         (0..n)
             .map(|k| {
                 let t = k as f64 * 1e-3;
