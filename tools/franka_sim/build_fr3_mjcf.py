@@ -5,8 +5,10 @@ Used by the loopback tests of crates/safeteach-franka (tests/loopback.rs) and by
     python3 -m venv .venv-franka-sim && .venv-franka-sim/bin/pip install franka-sim
     .venv-franka-sim/bin/python tools/franka_sim/build_fr3_mjcf.py FR3_URDF OUT.xml
 
-FR3_URDF is the URDF that franka-rs bundles (`franka::model::FR3_URDF`, the crate's
-tests/data/fr3.urdf); the tests write it to a temporary file. franka-sim's own default model comes
+FR3_URDF is the FR3 without the hand: models/fr3/fr3.urdf up to the flange
+(`safeteach_dynamics::fr3::urdf_without_hand()`), which is the URDF that franka-rs bundles
+(`franka::model::FR3_URDF`, the crate's tests/data/fr3.urdf); the tests write it to a temporary
+file. franka-sim's own default model comes
 from a downloader that needs the network; this script needs none.
 
 What it does (MuJoCo compiles URDF directly):

@@ -247,7 +247,7 @@ pub fn run(args: &Args) -> Result<()> {
         let (_, report) =
             write_figures_and_report(&out, &sim, &s, !args.no_figures).map_err(classify)?;
         if let Some(r) = &args.record {
-            crate::teach::record_simulation(r, &sim, &sc.model)?;
+            crate::teach::record_simulation(r, &sim, &sc.arm)?;
         }
         bar.set_position(100);
         Ok((s, report))

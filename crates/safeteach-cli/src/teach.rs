@@ -87,32 +87,38 @@ pub struct ReplayArgs {
     pub robot: RobotArgs,
 }
 
-/// Writes the taught path of a simulation's guided run (`simulate --record`): its `q` and the
-/// tool pose of `model` at every step.
+/// Writes the taught path of a simulation's guided run (`simulate --record`): its `q` (the
+/// arm's six or seven joints) and the tool pose of the controller's model at every step.
 pub fn record_simulation(
     path: &Path,
     sim: &safeteach_sim::simulate::Simulation,
-    model: &safeteach_dynamics::Model<6>,
+    arm: &safeteach_sim::scenario::Arm,
 ) -> Result<()> {
-    use std::io::Write;
-    let write = || -> std::io::Result<()> {
+    fn write<const N: usize>(
+        path: &Path,
+        sim: &safeteach_sim::simulate::Simulation,
+        model: &safeteach_dynamics::Model<N>,
+    ) -> std::io::Result<()> {
+        use std::io::Write;
         let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-        writeln!(w, "{}", safeteach_franka::replay::header(6))?;
+        writeln!(w, "{}", safeteach_franka::replay::header(N))?;
         let mut data = safeteach_dynamics::Data::new(model);
         for s in &sim.guided.samples {
-            safeteach_dynamics::forward_kinematics(model, &mut data, &s.q);
-            let q = nalgebra::UnitQuaternion::from_rotation_matrix(&data.o_t_ee.rotation).coords;
+            let q = safeteach_sim::run::joint_vec::<N>(&s.q);
+            safeteach_dynamics::forward_kinematics(model, &mut data, &q);
+            let o = nalgebra::UnitQuaternion::from_rotation_matrix(&data.o_t_ee.rotation).coords;
             safeteach_franka::replay::write_row(
                 &mut w,
                 s.record.time,
-                s.q.as_slice(),
+                q.as_slice(),
                 &data.o_t_ee.translation.vector.into(),
-                &[q.x, q.y, q.z, q.w],
+                &[o.x, o.y, o.z, o.w],
             )?;
         }
         w.flush()
-    };
-    write().with_context(|| format!("cannot write {}", path.display()))
+    }
+    safeteach_sim::with_arm!(arm, a => write(path, sim, &a.model))
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// `FILE.scenario.toml` beside a taught path.

@@ -24,7 +24,11 @@ fn documented_columns() -> Vec<String> {
         .and_then(|s| s.split("## `summary.json`").next())
         .unwrap();
     let mut out = Vec::new();
-    for line in table.lines().filter(|l| l.starts_with("| `")) {
+    // The egg's arm has six joints: the rows documented as "seven joints only" are not in its log.
+    let rows = table
+        .lines()
+        .filter(|l| l.starts_with("| `") && !l.contains("| seven joints only"));
+    for line in rows {
         let cell = line.split('|').nth(1).unwrap();
         let names: Vec<&str> = cell.split('`').skip(1).step_by(2).collect();
         if let [a, b] = names[..] {

@@ -90,7 +90,7 @@ const HOLD: &str = r#"
 name = "hold"
 duration = 30.0
 [robot]
-model = "fr3"
+model = "fr3_nohand"
 "#;
 
 /// A real SIGINT mid-run ends the motion cleanly (exit 0, `ctrl_c`, no reflex); the taught
@@ -283,7 +283,7 @@ const LINE: &str = r#"
 name = "line"
 duration = 3.0
 [robot]
-model = "fr3"
+model = "fr3_nohand"
 q0 = [0.0, -0.7853981633974483, 0.0, -2.356194490192345, 0.0, 1.5707963267948966, 0.7853981633974483]
 [[trajectory.waypoints]]
 time = 2.0

@@ -4,7 +4,8 @@
 //! pins `numpy==1.26.4` and `mujoco<3.3`, so it lives in its own virtual environment,
 //! `.venv-franka-sim` at the repository root (`.ci/run` creates it; [`FrankaSim::venv`] creates
 //! it too when it is missing, with `python3 -m venv` and `pip install franka-sim`). The FR3 model
-//! is built offline from the FR3 URDF that franka-rs bundles by
+//! is built offline from the built-in FR3 URDF without the hand
+//! ([`safeteach_dynamics::fr3::urdf_without_hand`], the URDF franka-rs bundles) by
 //! `tools/franka_sim/build_fr3_mjcf.py` and handed to the server through `FR3_MJCF`.
 
 use std::path::{Path, PathBuf};
@@ -74,7 +75,7 @@ pub fn prepare() -> Result<Prepared, String> {
                 std::env::temp_dir().join(format!("safeteach-franka-sim-{}", std::process::id()));
             std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
             let urdf = dir.join("fr3.urdf");
-            std::fs::write(&urdf, franka::model::FR3_URDF)
+            std::fs::write(&urdf, safeteach_dynamics::fr3::urdf_without_hand())
                 .map_err(|e| format!("{}: {e}", urdf.display()))?;
             let mjcf = dir.join("fr3.xml");
             run(

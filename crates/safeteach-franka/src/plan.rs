@@ -10,15 +10,10 @@
 use crate::error::TeachError;
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach::Obstacle;
-use safeteach_dynamics::{
-    forward_kinematics, panda, Data, InertiaPolicy, JointVec, LoadOptions, Model,
-};
-use safeteach_sim::scenario::{resolve_obstacle, ScenarioError, ScenarioFile};
+use safeteach_dynamics::{forward_kinematics, Data, JointVec, Model};
+use safeteach_sim::scenario::{load_chain, resolve_obstacle, ScenarioError, ScenarioFile};
 use safeteach_sim::trajectory::{Trajectory, Waypoint};
 use std::path::Path;
-
-/// The tool frame of the built-in `fr3` (the flange, `link8`, of the hand-less FR3 URDF).
-pub const FR3_TOOL_FRAME: &str = "link8";
 
 /// The reflected rotor inertia given to every joint of the controller's model (kg m²): the value
 /// of MuJoCo Menagerie's Panda and FR3 models (`dof_armature`), and of the franka-sim model the
@@ -63,13 +58,17 @@ fn invalid(file: &str, field: &str, reason: String) -> TeachError {
     })
 }
 
-/// The 7-DoF model named by `robot.model` (with [`FRANKA_ARMATURE`] on every joint): `fr3` (the FR3 URDF that franka-rs bundles, tool
-/// `link8` unless `robot.tool` names another frame), `panda7` (the built-in Panda with the hand),
-/// or a URDF path relative to `base` (with `robot.tool`).
+/// The 7-DoF model named by `robot.model`, as `simulate` loads it
+/// ([`safeteach_sim::scenario::load_chain`]): `fr3` (the built-in FR3 with the Franka Hand, tool
+/// `hand_tcp`), `fr3_nohand` (the same arm without the hand, tool the flange `link8`), `panda7`
+/// (the built-in Panda with the hand), or a URDF path relative to `base` (with `robot.tool`);
+/// `robot.tool` names another tool frame. Every joint gets `robot.armature` when the file gives
+/// it (one value or seven, kg m²), else [`FRANKA_ARMATURE`].
 pub fn load_model(
     file: &ScenarioFile,
     source: &str,
     base: Option<&Path>,
+    armature_given: bool,
 ) -> Result<Model<7>, TeachError> {
     let r = &file.robot;
     if !r.lock.is_empty() {
@@ -79,64 +78,36 @@ pub fn load_model(
             "the robot moves all 7 joints: no joint can be locked".into(),
         ));
     }
-    let policy = match r.inertia.as_str() {
-        "physical" => InertiaPolicy::Physical,
-        "base-parameters" => InertiaPolicy::BaseParameters,
-        other => {
+    if r.model == "panda6" {
+        return Err(invalid(
+            source,
+            "robot.model",
+            "`panda6` locks joint 7, which a Franka robot moves: use `panda7`, `fr3` or \
+             `fr3_nohand`"
+                .into(),
+        ));
+    }
+    let armature = if armature_given {
+        let a = &r.armature;
+        let v = match a.len() {
+            1 => JointVec::<7>::repeat(a[0]),
+            7 => JointVec::<7>::from_column_slice(a),
+            _ => JointVec::<7>::repeat(f64::NAN),
+        };
+        if !v.iter().all(|x| x.is_finite() && *x >= 0.0) {
             return Err(invalid(
                 source,
-                "robot.inertia",
-                format!("`{other}`: expected `physical` or `base-parameters`"),
-            ))
+                "robot.armature",
+                format!("needs one value or 7, finite and ≥ 0 (kg m²), got {a:?}"),
+            ));
         }
+        v
+    } else {
+        JointVec::<7>::repeat(FRANKA_ARMATURE)
     };
-    let model = match r.model.as_str() {
-        "fr3" => Model::from_urdf_str(
-            franka::model::FR3_URDF,
-            "fr3.urdf (franka-rs)",
-            &LoadOptions {
-                inertia_policy: policy,
-                ..LoadOptions::tool(r.tool.as_deref().unwrap_or(FR3_TOOL_FRAME))
-            },
-            &[],
-        ),
-        "panda7" => Model::from_urdf_str(
-            panda::PANDA_URDF,
-            "models/panda/panda.urdf",
-            &LoadOptions {
-                tool_frame: r.tool.clone().unwrap_or(panda::TOOL_FRAME.into()),
-                ..panda::load_options()
-            },
-            &[],
-        ),
-        "panda6" => {
-            return Err(invalid(
-                source,
-                "robot.model",
-                "`panda6` locks joint 7, which a Franka robot moves: use `panda7` or `fr3`".into(),
-            ))
-        }
-        path => {
-            let p = base.map_or_else(|| Path::new(path).to_path_buf(), |b| b.join(path));
-            let Some(tool) = r.tool.as_deref() else {
-                return Err(invalid(
-                    source,
-                    "robot.tool",
-                    format!("a URDF robot ({path}) needs its tool frame"),
-                ));
-            };
-            Model::from_urdf_file(
-                &p,
-                &LoadOptions {
-                    inertia_policy: policy,
-                    ..LoadOptions::tool(tool)
-                },
-                &[],
-            )
-        }
-    };
-    model
-        .and_then(|m| m.with_armature(JointVec::<7>::repeat(FRANKA_ARMATURE)))
+    let chain = load_chain(r, source, base)?;
+    Model::<7>::from_chain(&chain)
+        .and_then(|m| m.with_armature(armature))
         .map_err(|e| invalid(source, "robot.model", e.to_string()))
 }
 
@@ -159,10 +130,12 @@ impl TeachScenario {
             toml::from_str(text).map_err(|e| parse(e.to_string().trim_end().to_string()))?;
         // `robot.q0` has a default in the file's type; here only a q0 the file gives counts.
         let raw: toml::Table = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
-        let q0_given = raw
-            .get("robot")
-            .and_then(|r| r.as_table())
-            .is_some_and(|r| r.contains_key("q0"));
+        let given = |key: &str| {
+            raw.get("robot")
+                .and_then(|r| r.as_table())
+                .is_some_and(|r| r.contains_key(key))
+        };
+        let q0_given = given("q0");
         if !(file.duration.is_finite() && file.duration > 0.0 && file.duration <= 3600.0) {
             return Err(invalid(
                 source,
@@ -173,7 +146,7 @@ impl TeachScenario {
         file.controller
             .validate()
             .map_err(|e| invalid(source, "controller", e.to_string()))?;
-        let model = load_model(&file, source, base)?;
+        let model = load_model(&file, source, base, given("armature"))?;
         let q0 = if q0_given {
             let q = &file.robot.q0;
             if q.len() != 7 || !q.iter().all(|x| x.is_finite()) {
@@ -328,6 +301,51 @@ offset = [0.0, 0.3, 0.0]
             p + Vector3::new(0.0, 0.3, 0.0)
         );
         assert_eq!(a.trajectory.at(0.0).position, p);
+    }
+
+    /// `fr3_nohand` is franka-rs's FR3 URDF (the model the robot and franka-sim serve): the
+    /// built-in file without the hand loads to the same chain, term for term.
+    #[test]
+    fn fr3_nohand_is_the_urdf_franka_rs_bundles() {
+        use safeteach_dynamics::{gravity, mass_matrix, LoadOptions};
+        let sc = TeachScenario::from_str(
+            &FR3.replace(
+                "model = \"fr3\"",
+                "model = \"fr3_nohand\"\narmature = [0.0]",
+            ),
+            "t.toml",
+            None,
+        )
+        .unwrap();
+        let franka_rs = Model::<7>::from_urdf_str(
+            franka::model::FR3_URDF,
+            "fr3.urdf (franka-rs)",
+            &LoadOptions::tool("link8"),
+            &[],
+        )
+        .unwrap();
+        assert_eq!(sc.model.joint_names(), franka_rs.joint_names());
+        for q in [
+            [0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785],
+            [0.3, -0.5, 0.4, -2.0, -0.6, 2.2, -1.0],
+        ] {
+            let q = JointVec::<7>::from(q);
+            let (mut a, mut b) = (Data::new(&sc.model), Data::new(&franka_rs));
+            for (m, d) in [(&sc.model, &mut a), (&franka_rs, &mut b)] {
+                forward_kinematics(m, d, &q);
+                mass_matrix(m, d);
+                gravity(m, d);
+            }
+            assert_eq!(a.o_t_ee, b.o_t_ee);
+            assert_eq!(a.mass, b.mass);
+            assert_eq!(a.gravity, b.gravity);
+        }
+        // `fr3` is the same arm with the hand: 0.73 kg more, the tool 0.1034 m beyond the flange.
+        let with_hand = TeachScenario::from_str(FR3, "t.toml", None).unwrap();
+        let q = JointVec::<7>::from([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785]);
+        let (p_hand, _) = with_hand.tool_pose(&q);
+        let (p_flange, _) = sc.tool_pose(&q);
+        assert!(((p_hand - p_flange).norm() - 0.1034).abs() < 1e-12);
     }
 
     #[test]

@@ -173,10 +173,14 @@ impl TaughtPath {
 pub const APPROACH_SPEED: (f64, f64) = (0.05, 0.25);
 /// Shortest approach (s).
 pub const MIN_APPROACH: f64 = 1.0;
+/// Samples on each side of the current interval over which the replay's twist is the
+/// difference quotient (10 at 1 kHz: a central secant over 21 ms).
+pub const TWIST_WINDOW: usize = 10;
 
 /// The reference that replays a taught path: a minimum-jerk approach from the tool's start pose
 /// to the path's first pose, then the path at `speed` times its taught pace (linear in position,
-/// spherical in orientation between samples; the twist is the samples' difference quotient).
+/// spherical in orientation between samples; the twist is the difference quotient of the samples
+/// [`TWIST_WINDOW`] before and after the current interval, times `speed`).
 #[derive(Clone, Debug)]
 pub struct ReplayReference {
     approach: Trajectory,
@@ -251,8 +255,15 @@ impl ReplayReference {
         let dt = b.time - a.time;
         let f = (s - a.time) / dt;
         let rel = (b.orientation * a.orientation.inverse()).scaled_axis();
-        let v = (b.position - a.position) * (self.speed / dt);
-        let omega = rel * (self.speed / dt);
+        // The twist over the samples within TWIST_WINDOW of this interval: a recording's
+        // positions carry the measurement's jitter, which a one-sample quotient would divide
+        // by 1 ms and the damping would turn into torque chatter.
+        let lo = i.saturating_sub(TWIST_WINDOW);
+        let hi = (i + 1 + TWIST_WINDOW).min(last);
+        let (c, d) = (&w[lo], &w[hi]);
+        let span = d.time - c.time;
+        let v = (d.position - c.position) * (self.speed / span);
+        let omega = (d.orientation * c.orientation.inverse()).scaled_axis() * (self.speed / span);
         Reference {
             position: a.position + (b.position - a.position) * f,
             orientation: UnitQuaternion::from_scaled_axis(rel * f) * a.orientation,
@@ -282,6 +293,36 @@ mod tests {
             .unwrap();
         }
         String::from_utf8(out).unwrap()
+    }
+
+    /// A recording's jitter (±0.5 mm sample to sample on a 0.1 m/s line) stays out of the
+    /// twist: the one-sample quotient would swing by ±1 m/s, the windowed one stays within
+    /// 2 · 0.5 mm / 21 ms of the line's speed.
+    #[test]
+    fn the_twist_of_a_jittery_recording_is_smooth() {
+        let mut out = Vec::new();
+        writeln!(out, "{}", header(7)).unwrap();
+        for k in 0..=1000 {
+            let jitter = if k % 2 == 0 { 5e-4 } else { -5e-4 };
+            let y = 0.1 * k as f64 * 1e-3 + jitter;
+            write_row(
+                &mut out,
+                k as f64 * 1e-3,
+                &[0.1; 7],
+                &[0.3, y, 0.5],
+                &[0.0, 0.0, 0.0, 1.0],
+            )
+            .unwrap();
+        }
+        let p = TaughtPath::from_str(&String::from_utf8(out).unwrap(), "p.csv").unwrap();
+        let r = ReplayReference::new(&p, p.samples[0].position, p.samples[0].orientation, 1.0);
+        for k in 0..1000usize {
+            let t = r.approach_time() + (k as f64 + 0.5) * 1e-3;
+            let v = r.at(t).twist[1];
+            // 21 ms inside; near the ends the window is clamped at the first and last samples.
+            let span = ((k + 11).min(1000) - k.saturating_sub(10)) as f64 * 1e-3;
+            assert!((v - 0.1).abs() <= 2.0 * 5e-4 / span + 1e-9, "t {t}: {v}");
+        }
     }
 
     #[test]

@@ -562,10 +562,12 @@ offset = [0.0, 0.2, 0.0]
         (0..n)
             .map(|k| {
                 let t = k as f64 * 1e-3;
-                let mut s = RobotState::default();
-                s.time = franka::Duration::from_millis(1000 + k as u64);
-                for j in 0..7 {
-                    s.q[j] = READY[j] + 0.05 * (t * (1.0 + j as f64 * 0.3)).sin();
+                let mut s = RobotState {
+                    time: franka::Duration::from_millis(1000 + k as u64),
+                    ..Default::default()
+                };
+                for (j, ready) in READY.iter().enumerate() {
+                    s.q[j] = ready + 0.05 * (t * (1.0 + j as f64 * 0.3)).sin();
                     s.dq[j] = 0.05 * (1.0 + j as f64 * 0.3) * (t * (1.0 + j as f64 * 0.3)).cos();
                     s.tau_ext_hat_filtered[j] = 0.2 * (j as f64 - 3.0);
                 }
@@ -613,7 +615,7 @@ mod tests {
             let mut last = [0.0; 7];
             let info = allocation_counter::measure(|| {
                 for s in &st {
-                    let mut s = s.clone();
+                    let mut s = *s;
                     s.tau_J_d = last;
                     last = cb.cycle(&s).tau_J;
                 }
@@ -640,9 +642,11 @@ mod tests {
     #[test]
     fn stop_duration_and_rate_detection() {
         let (mut cb, mut consumer) = callback(LawChoice::JointDamping(2.0));
-        let mut s = RobotState::default();
-        s.time = franka::Duration::from_millis(5);
-        s.dq = [0.1; 7];
+        let mut s = RobotState {
+            time: franka::Duration::from_millis(5),
+            dq: [0.1; 7],
+            ..Default::default()
+        };
         // −0.2 Nm against tau_J_d = 0: 200 Nm/s, within the limit.
         let t = cb.cycle(&s);
         assert!(!t.motion_finished);

@@ -54,7 +54,7 @@ const HOLD: &str = r#"
 name = "hold"
 duration = 2.0
 [robot]
-model = "fr3"
+model = "fr3_nohand"
 "#;
 
 /// Rows of a log.csv and the column count of each.
@@ -168,7 +168,10 @@ fn start_check_refuses_then_moves_to_q0() {
     let mut q0 = SIM_START;
     q0[0] += 0.3;
     q0[3] += 0.2;
-    let text = HOLD.replace("model = \"fr3\"", &format!("model = \"fr3\"\nq0 = {q0:?}"));
+    let text = HOLD.replace(
+        "model = \"fr3_nohand\"",
+        &format!("model = \"fr3_nohand\"\nq0 = {q0:?}"),
+    );
     let sc = TeachScenario::from_str(&text, "q0.toml", None).unwrap();
     let mut opts = options(&sim, &out, LawChoice::JointDamping(2.0));
     opts.duration = Some(0.5);
