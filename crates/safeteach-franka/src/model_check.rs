@@ -60,3 +60,40 @@ impl ModelComparison {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use safeteach_dynamics::fr3;
+
+    /// The robot's numbers from a model (column-major M, G at `q`).
+    fn robot_terms(m: &Model<7>, q: &JointVec<7>) -> ([f64; 49], [f64; 7]) {
+        let mut d = Data::new(m);
+        forward_kinematics(m, &mut d, q);
+        mass_matrix(m, &mut d);
+        gravity(m, &mut d);
+        let mut mass = [0.0; 49];
+        mass.copy_from_slice(d.mass.as_slice());
+        (mass, d.gravity.into())
+    }
+
+    /// A missing hand is a warning: the hand-less FR3 (what franka-sim serves, m_total = 0)
+    /// against the scenario's FR3 with the hand, and back; the same model agrees, also with
+    /// the armature (compared without it).
+    #[test]
+    fn a_missing_hand_disagrees_the_same_arm_agrees() {
+        let q = JointVec::<7>::from([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]);
+        let bare = fr3::fr3_without_hand().unwrap();
+        let hand = fr3::fr3().unwrap();
+        let (m, g) = robot_terms(&bare, &q);
+        let c = ModelComparison::new(&hand, &q, &m, &g);
+        eprintln!("hand missing: {}", c.describe());
+        assert!(!c.agrees(), "{}", c.describe());
+        let (m, g) = robot_terms(&hand, &q);
+        assert!(!ModelComparison::new(&bare, &q, &m, &g).agrees());
+        let with_rotor = bare.with_armature(JointVec::<7>::repeat(0.1)).unwrap();
+        let (m, g) = robot_terms(&bare, &q);
+        let c = ModelComparison::new(&with_rotor, &q, &m, &g);
+        assert!(c.agrees() && c.mass_relative == 0.0, "{}", c.describe());
+    }
+}
