@@ -12,6 +12,7 @@ use safeteach_dynamics::{
     OperationalSpaceStatus,
 };
 use serde::Serialize;
+use std::borrow::Cow;
 use std::io::Write;
 use std::path::Path;
 
@@ -30,11 +31,11 @@ const MAX_DOF: usize = 7;
 )]
 pub struct Args {
     /// `panda6` (the paper's arm: panda_joint7 locked at −π/2), `panda7`, `fr3` (the FR3 with the
-    /// Franka Hand), or a URDF file.
-    #[arg(long, value_name = "panda6|panda7|fr3|PATH.urdf")]
+    /// Franka Hand), `fr3_nohand` (the FR3 up to its flange), or a URDF file.
+    #[arg(long, value_name = "panda6|panda7|fr3|fr3_nohand|PATH.urdf")]
     robot: String,
-    /// Tool-frame link [default for panda6/panda7: panda_hand_tcp, for fr3: hand_tcp; required
-    /// for a URDF file].
+    /// Tool-frame link [default for panda6/panda7: panda_hand_tcp, for fr3: hand_tcp, for
+    /// fr3_nohand: link8; required for a URDF file].
     #[arg(long, value_name = "FRAME")]
     tool: Option<String>,
     /// Base link [default: the root link of the URDF].
@@ -44,7 +45,7 @@ pub struct Args {
     #[arg(long = "lock", value_name = "JOINT=VALUE", allow_hyphen_values = true)]
     lock: Vec<String>,
     /// How link inertias are checked [default: base-parameters for panda6/panda7, physical for
-    /// fr3 and a URDF file].
+    /// fr3, fr3_nohand and a URDF file].
     #[arg(long, value_enum, value_name = "POLICY")]
     inertia: Option<Inertia>,
     /// Joint positions (rad), comma-separated, one per degree of freedom.
@@ -138,14 +139,26 @@ fn load_error(args: &Args, e: DynamicsError) -> anyhow::Error {
 }
 
 /// A built-in robot's URDF text, its path in the repository and its load options.
-fn builtin(robot: &str) -> Option<(&'static str, &'static str, LoadOptions)> {
+fn builtin(robot: &str) -> Option<(Cow<'static, str>, &'static str, LoadOptions)> {
     match robot {
         "panda6" | "panda7" => Some((
-            panda::PANDA_URDF,
+            Cow::Borrowed(panda::PANDA_URDF),
             "models/panda/panda.urdf",
             panda::load_options(),
         )),
-        "fr3" => Some((fr3::FR3_URDF, "models/fr3/fr3.urdf", fr3::load_options())),
+        "fr3" => Some((
+            Cow::Borrowed(fr3::FR3_URDF),
+            "models/fr3/fr3.urdf",
+            fr3::load_options(),
+        )),
+        "fr3_nohand" => Some((
+            Cow::Owned(fr3::urdf_without_hand()),
+            "models/fr3/fr3.urdf (without the hand)",
+            LoadOptions {
+                tool_frame: fr3::FLANGE_FRAME.into(),
+                ..fr3::load_options()
+            },
+        )),
         _ => None,
     }
 }
@@ -161,7 +174,7 @@ fn load_chain(args: &Args, locks: &[(String, f64)]) -> Result<Chain> {
             options.inertia_policy = i.into();
         }
         let mut chain =
-            Chain::from_urdf_str(urdf, source, &options).map_err(|e| load_error(args, e))?;
+            Chain::from_urdf_str(&urdf, source, &options).map_err(|e| load_error(args, e))?;
         if args.robot == "panda6" {
             if !chain.joints.iter().any(|j| j.name == panda::LOCKED_JOINT) {
                 bail!(
@@ -181,7 +194,7 @@ fn load_chain(args: &Args, locks: &[(String, f64)]) -> Result<Chain> {
         let path = Path::new(&args.robot);
         if !path.is_file() {
             bail!(
-                "--robot `{}` is neither a built-in robot (panda6, panda7, fr3) nor an existing URDF file",
+                "--robot `{}` is neither a built-in robot (panda6, panda7, fr3, fr3_nohand) nor an existing URDF file",
                 args.robot
             );
         }

@@ -25,7 +25,11 @@ fn documented_columns() -> Vec<String> {
         .and_then(|s| s.split("## `summary.json`").next())
         .unwrap();
     let mut out = Vec::new();
-    for line in table.lines().filter(|l| l.starts_with("| `")) {
+    // The egg's arm has six joints: the rows documented as "seven joints only" are not in its log.
+    let rows = table
+        .lines()
+        .filter(|l| l.starts_with("| `") && !l.contains("| seven joints only"));
+    for line in rows {
         let cell = line.split('|').nth(1).unwrap();
         // The egg's arm has six joints: a column documented for seven only (`p_ns`) is absent.
         let meaning = line.split('|').nth(3).unwrap().trim();

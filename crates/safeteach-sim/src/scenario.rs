@@ -11,7 +11,7 @@ use safeteach::{
     Capsule, ControllerError, Cuboid, Obstacle, Plane, ProtectedSphere, Settings, Sphere,
 };
 use safeteach_dynamics::{
-    forward_kinematics, panda, Body, Chain, Data, InertiaPolicy, JointVec, LoadOptions, Model,
+    forward_kinematics, fr3, panda, Body, Chain, Data, InertiaPolicy, JointVec, LoadOptions, Model,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -58,9 +58,10 @@ pub enum ScenarioError {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotSpec {
-    /// `panda6`, `panda7` or a URDF path (relative to the scenario file).
+    /// `panda6`, `panda7`, `fr3` (the FR3 with the Franka Hand), `fr3_nohand` (the FR3 up to
+    /// its flange) or a URDF path (relative to the scenario file).
     pub model: String,
-    /// Tool frame (default: the Panda hand's TCP for the built-in robots).
+    /// Tool frame (default for the built-in robots: the hand's TCP, the flange for `fr3_nohand`).
     pub tool: Option<String>,
     /// Joints to lock, with values (rad).
     pub lock: BTreeMap<String, f64>,
@@ -470,7 +471,7 @@ fn finite(file: &str, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
 
 /// One `[[obstacles]]` entry as the controller's [`Obstacle`], every field checked: the error
 /// names `obstacles[i].<field>` and the value.
-fn resolve_obstacle(
+pub fn resolve_obstacle(
     src: &str,
     i: usize,
     o: &ObstacleSpec,
@@ -1057,8 +1058,10 @@ pub fn body_names(protect: &[ProtectedSphere]) -> Vec<String> {
 }
 
 /// The chain of `[robot]`: the built-in Panda (`panda6` locks joint 7 at −π/2 unless the file
-/// locks it itself) or a URDF file relative to `base`, with the file's locks.
-fn load_chain(r: &RobotSpec, src: &str, base: Option<&Path>) -> Result<Chain, ScenarioError> {
+/// locks it itself), the built-in FR3 with the Franka Hand (`fr3`, tool `hand_tcp`) or without
+/// it (`fr3_nohand`, tool the flange `link8`), or a URDF file relative to `base`, with the
+/// file's locks.
+pub fn load_chain(r: &RobotSpec, src: &str, base: Option<&Path>) -> Result<Chain, ScenarioError> {
     let inv = |field: &str, reason: String| ScenarioError::Invalid {
         file: src.into(),
         field: field.into(),
@@ -1081,6 +1084,30 @@ fn load_chain(r: &RobotSpec, src: &str, base: Option<&Path>) -> Result<Chain, Sc
                     .map_err(|e| inv("robot.lock", e.to_string()))?;
             }
             chain
+        }
+        "fr3" | "fr3_nohand" => {
+            let (text, name, tool) = if r.model == "fr3" {
+                (
+                    std::borrow::Cow::Borrowed(fr3::FR3_URDF),
+                    "models/fr3/fr3.urdf",
+                    fr3::TOOL_FRAME,
+                )
+            } else {
+                (
+                    std::borrow::Cow::Owned(fr3::urdf_without_hand()),
+                    "models/fr3/fr3.urdf (without the hand)",
+                    fr3::FLANGE_FRAME,
+                )
+            };
+            Chain::from_urdf_str(
+                &text,
+                name,
+                &LoadOptions {
+                    tool_frame: r.tool.clone().unwrap_or(tool.into()),
+                    ..fr3::load_options()
+                },
+            )
+            .map_err(|e| inv("robot.model", e.to_string()))?
         }
         path => {
             let p = base.map_or_else(|| Path::new(path).to_path_buf(), |b| b.join(path));
