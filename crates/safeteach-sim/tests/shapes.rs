@@ -205,14 +205,24 @@ fn every_shape_keeps_the_pushed_tool_out() {
     }
 }
 
-/// `scenarios/cell.toml`: five obstacles of all four shapes; the reference runs into the pole
-/// while the operator pushes toward the egg. Every obstacle is kept out (from the logged `q`),
-/// no step faults, the run is passive, and the pole's and the egg's rows were both active (the
-/// tool came within 30 mm of each).
+/// `scenarios/cell.toml` with the tool as the only protected body: five obstacles of all four
+/// shapes; the reference runs into the pole while the operator pushes toward the egg. Every
+/// obstacle is kept out (from the logged `q`), no step faults, the run is passive, and the
+/// pole's and the egg's rows were both active (the tool came within 30 mm of each). The cell
+/// with its protected spheres: `tests/protect.rs`.
 #[test]
 fn the_cell_keeps_every_obstacle_out() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/cell.toml");
-    let sc = Scenario::from_path(std::path::Path::new(path)).unwrap();
+    let text = std::fs::read_to_string(path).unwrap();
+    // Cut the [[robot.protect]] tables (they run up to the [controller] table).
+    let (a, b) = (
+        text.find("[[robot.protect]]")
+            .expect("the cell protects spheres"),
+        text.find("[controller]").unwrap(),
+    );
+    let tool_only = format!("{}{}", &text[..a], &text[b..]);
+    let sc = Scenario::from_str(&tool_only, "cell.toml (tool only)", None).unwrap();
+    assert!(sc.file.robot.protect.is_empty());
     assert_eq!(sc.obstacles.len(), 5);
     let r = run_untimed(&sc);
     let (closest, _) = kept_out("cell", &sc, &r);

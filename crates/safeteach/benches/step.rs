@@ -7,7 +7,9 @@
 //! safety rows are relaxed every other step), then the stages of a constrained step:
 //! `stage/dynamics` (`compute_control_terms`), `stage/barrier` (`sphere_row`), `stage/qp`
 //! (1 row), `stage/variation` (ΔK, α, tank prediction). `step/panda6/four_shapes`: a sphere
-//! (active), a plane, a capsule and a box, one row each.
+//! (active), a plane, a capsule and a box, one row each. `step/panda7/four_by_four`: seven
+//! joints, the same four shapes against four bodies (the tool, the elbow, the wrist and the
+//! hand of the recommended set), 16 barrier rows and every limit row (44 in all).
 //!
 //! Every case steps once before it is timed, so the torque-rate rows (which need a previous
 //! command) are in every timed step. With `SAFETEACH_BENCH_BATCHES=1` the same bodies are
@@ -21,7 +23,7 @@ mod batches;
 mod common;
 
 use batches::{batches_mode, run};
-use common::all_limits_case;
+use common::{all_limits_case, hold, model7, q0_7};
 use criterion::Criterion;
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach::barrier::sphere::sphere_row;
@@ -126,6 +128,55 @@ fn bench(c: &mut Criterion) {
         let mut inp = input;
         inp.time = t;
         black_box(ctrl.step(black_box(&inp)))
+    });
+    // Seven joints, the four shapes × four bodies (the tool and three protected spheres) and
+    // every limit row.
+    let m7 = model7();
+    let q7 = q0_7();
+    let mut ctrl7 = Controller::new(m7.clone(), Settings::default(), &shapes)
+        .unwrap()
+        .protect(&[
+            ProtectedSphere {
+                name: Some("elbow".into()),
+                link: "panda_link4".into(),
+                offset: [-0.045, 0.047, 0.030],
+                radius: 0.129,
+            },
+            ProtectedSphere {
+                name: Some("wrist".into()),
+                link: "panda_link7".into(),
+                offset: [0.0, 0.0, 0.001],
+                radius: 0.139,
+            },
+            ProtectedSphere {
+                name: Some("hand".into()),
+                link: "panda_hand".into(),
+                offset: [0.0, -0.002, 0.025],
+                radius: 0.108,
+            },
+        ])
+        .unwrap();
+    let input7 = StepInput {
+        time: 0.0,
+        q: q7,
+        qd: JointVec::<7>::from_fn(|i, _| if i < 6 { qd[i] } else { 0.1 }),
+        external: push,
+        reference: hold(&m7, &q7),
+    };
+    let r = ctrl7.step(&input7).record;
+    assert_eq!(
+        r.status,
+        StepStatus::Constrained,
+        "four_by_four: {}",
+        r.flags
+    );
+    assert_eq!(r.qp.rows, 4 * 7 + 16, "four_by_four");
+    let mut t = 0.0;
+    run(c, "step/panda7", "four_by_four", || {
+        t += 1e-3;
+        let mut inp = input7;
+        inp.time = t;
+        black_box(ctrl7.step(black_box(&inp)))
     });
     // Every limit row: the rows of the QP are 2 per joint for effort ∩ rate, the obstacle, 2
     // per joint for position ∩ velocity; checked before timing.
