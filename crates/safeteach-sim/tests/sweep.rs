@@ -308,3 +308,32 @@ fn obstacle_offset_moves_every_shape_by_its_own_draw() {
     let text = toml::to_string(&drawn).unwrap();
     Scenario::from_str(&text, "drawn-cell.toml", None).expect("the drawn cell replays");
 }
+
+/// A sweep of the seven-joint cell (`scenarios/cell_panda7.toml`, protected spheres and all
+/// four shapes): the per-joint keys draw one value per joint (seven columns; the start pose is
+/// perturbed on every joint), and every drawn run keeps every body clear in the exact form.
+#[test]
+fn a_seven_joint_sweep_draws_every_joint_and_stays_safe() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/cell_panda7.toml"
+    );
+    let sc = Scenario::from_path(std::path::Path::new(path)).expect("cell_panda7");
+    let opt = SweepOptions {
+        runs: 6,
+        seed: 7,
+        forms: vec![DynamicsForm::Exact],
+        duration: Some(3.0),
+    };
+    let res = sweep(&sc.file, "cell_panda7", None, &opt, &|| {}).expect("sweep");
+    assert!(res.invalid.is_empty(), "{:?}", res.invalid);
+    let q0_cols: Vec<_> = res
+        .parameter_names
+        .iter()
+        .filter(|n| n.starts_with("q0_perturbation_"))
+        .collect();
+    assert_eq!(q0_cols.len(), 7, "{:?}", res.parameter_names);
+    let s = &res.stats()[0];
+    assert_eq!(s.violations, 0, "worst margin {} m", s.min_margin);
+    assert!(res.rows.iter().all(|r| r.active_time > 0.1));
+}

@@ -27,7 +27,7 @@
 //! | `trajectory_end_rotation` | rad (vector) | added to the last waypoint's rotation vector |
 //! | `q0_perturbation` | rad | added to each joint of `robot.q0` (drawn per joint) |
 //! | `noise_std` | Nm | `sensors.noise_std` |
-//! | `bias` | Nm | `sensors.bias`, drawn per joint (columns `bias_1`…`bias_6`) |
+//! | `bias` | Nm | `sensors.bias`, drawn per joint (columns `bias_1`…`bias_6`, or …`bias_7` on seven joints) |
 //! | `lowpass_hz` | Hz | `sensors.lowpass_hz` (0 = off) |
 //! | `delay_steps` | control periods (integer) | `sensors.delay_steps` |
 //! | `mass_scale_percent` | % | plant link `i`'s mass and inertia × (1 + p_i/100), drawn per link |
@@ -139,8 +139,8 @@ pub(crate) enum Needs {
     Waypoints,
     /// Obstacles.
     Obstacles,
-    /// Six values in `robot.q0`.
-    SixJoints,
+    /// Six or seven values in `robot.q0` (one per joint of the arm).
+    Joints,
 }
 
 impl Needs {
@@ -149,7 +149,7 @@ impl Needs {
         Needs::Hand,
         Needs::Waypoints,
         Needs::Obstacles,
-        Needs::SixJoints,
+        Needs::Joints,
     ];
 
     /// `None` when `file` has what is needed, else what it lacks.
@@ -170,7 +170,9 @@ impl Needs {
                 .obstacles
                 .is_empty()
                 .then_some("the scenario has no obstacles"),
-            Needs::SixJoints => (file.robot.q0.len() != 6).then_some("robot.q0 needs 6 values"),
+            Needs::Joints => {
+                (!matches!(file.robot.q0.len(), 6 | 7)).then_some("robot.q0 needs 6 or 7 values")
+            }
         }
     }
 }
@@ -277,8 +279,17 @@ fn xyz_of(prefix: &str) -> Vec<String> {
 }
 
 /// `<key>_1` … `<key>_6`.
-fn per_joint(key: &'static str, _: &ScenarioFile) -> Vec<String> {
-    (1..=6).map(|j| format!("{key}_{j}")).collect()
+fn per_joint(key: &'static str, f: &ScenarioFile) -> Vec<String> {
+    (1..=joints(f)).map(|j| format!("{key}_{j}")).collect()
+}
+
+/// The arm's joints as the file gives them (`robot.q0`: 6 or 7; 6 when it is neither, which the
+/// scenario's own check then refuses).
+fn joints(f: &ScenarioFile) -> usize {
+    match f.robot.q0.len() {
+        7 => 7,
+        _ => 6,
+    }
 }
 
 /// The hand (present: [`Needs::Hand`] is checked before any draw).
@@ -371,7 +382,7 @@ pub(crate) const KEYS: [Key; 17] = [
         name: "q0_perturbation",
         stream: 11,
         kind: ANY,
-        needs: Needs::SixJoints,
+        needs: Needs::Joints,
         columns: per_joint,
         apply: Apply::Draws(|d, f| {
             for q in &mut f.robot.q0 {
@@ -383,8 +394,8 @@ pub(crate) const KEYS: [Key; 17] = [
     number("noise_std", 12, NONNEG, Needs::Nothing, |f, x| {
         f.sensors.noise_std = x
     }),
-    // Six draws from the key's stream, joint 1 first (joint 1 is the one value the key drew when
-    // the bias was one number for all joints; joints 2–6 are new draws).
+    // One draw per joint from the key's stream, joint 1 first (joint 1 is the one value the key
+    // drew when the bias was one number for all joints; joints 2–7 are new draws).
     Key {
         name: "bias",
         stream: 13,
@@ -392,11 +403,11 @@ pub(crate) const KEYS: [Key; 17] = [
         needs: Needs::Nothing,
         columns: per_joint,
         apply: Apply::Draws(|d, f| {
-            let mut b = [0.0; 6];
+            let mut b = vec![0.0; joints(f)];
             for x in &mut b {
                 *x = d.number()?;
             }
-            f.sensors.bias = safeteach::PerJoint::Each(b.to_vec());
+            f.sensors.bias = safeteach::PerJoint::Each(b);
             Ok(())
         }),
     },
@@ -425,14 +436,16 @@ pub(crate) const KEYS: [Key; 17] = [
         },
         needs: Needs::Nothing,
         columns: per_joint,
-        // Link i's scale × (1 + p_i/100), from the scenario's one (all links) or six scales.
+        // Link i's scale × (1 + p_i/100), from the scenario's one (all links) or per-joint
+        // scales.
         apply: Apply::Draws(|d, f| {
+            let n = joints(f);
             let base: Vec<f64> = match f.plant.mass_scale.len() {
-                6 => f.plant.mass_scale.clone(),
-                1 => vec![f.plant.mass_scale[0]; 6],
-                n => return Err(format!("plant.mass_scale needs 1 or 6 values, got {n}")),
+                k if k == n => f.plant.mass_scale.clone(),
+                1 => vec![f.plant.mass_scale[0]; n],
+                k => return Err(format!("plant.mass_scale needs 1 or {n} values, got {k}")),
             };
-            let mut scale = Vec::with_capacity(6);
+            let mut scale = Vec::with_capacity(n);
             for b in base {
                 scale.push(b * (1.0 + d.number()? / 100.0));
             }
