@@ -160,7 +160,7 @@ fn bench(c: &mut Criterion) {
         time: 0.0,
         q: q7,
         qd: JointVec::<7>::from_fn(|i, _| if i < 6 { qd[i] } else { 0.1 }),
-        external: push,
+        external: ExternalEstimate::Wrench(Vec6::new(0.0, 60.0, 0.0, 0.0, 0.0, 0.0)),
         reference: hold(&m7, &q7),
     };
     let r = ctrl7.step(&input7).record;

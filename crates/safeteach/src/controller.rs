@@ -189,6 +189,29 @@ struct Protected<const N: usize> {
     radius: f64,
 }
 
+/// The QP instances of the last step ([`Controller::last_qp`]); not API.
+///
+/// Stage A, the paper's projection: `min ½‖u − kd‖²` s.t. `force_a[i]·u ≤ force_b[i]` (6
+/// variables, one priority level). Stage B, the limits' projection: `min ½‖y‖²` s.t.
+/// `limit_a[i]·y ≤ limit_b[i]` (`N` variables, `y = L⁻¹Δτ`), rows `[0, n_hard)` hard, the
+/// rest safety rows (`QpWorkspace::solve_prioritized`).
+#[doc(hidden)]
+#[derive(Clone, Copy, Debug)]
+pub struct LastQp<'a, const N: usize> {
+    /// `k^d`, the point stage A projects.
+    pub kd: Vec6,
+    /// Stage A's rows.
+    pub force_a: &'a [Vec6],
+    /// Stage A's right-hand sides.
+    pub force_b: &'a [f64],
+    /// Stage B's rows (empty when B was not solved).
+    pub limit_a: &'a [JointVec<N>],
+    /// Stage B's right-hand sides.
+    pub limit_b: &'a [f64],
+    /// Number of hard rows of stage B (0 when B was not solved).
+    pub n_hard: usize,
+}
+
 /// The joint torque of a step: with gravity compensation (`tau`) and without (`tau_ng`).
 type Torque<const N: usize> = (JointVec<N>, JointVec<N>);
 
@@ -233,6 +256,10 @@ pub struct Controller<const N: usize> {
     /// columns moved into `b`, except in the exact6 form).
     force_a: [Vec6; MAX_BARRIER_ROWS],
     force_b: [f64; MAX_BARRIER_ROWS],
+    /// Rows of the current step's projections as solved: A's (`force_a[..]`) and B's
+    /// (`limit_a[..]`, 0 when B was not needed); for [`Controller::last_qp`].
+    last_rows_a: usize,
+    last_rows_b: usize,
     /// Number of hard rows and of all rows of the current step.
     n_hard: usize,
     n_rows: usize,
@@ -344,6 +371,8 @@ impl<const N: usize> Controller<N> {
             rows_b: [0.0; QP_CAPACITY],
             force_a: [Vec6::zeros(); MAX_BARRIER_ROWS],
             force_b: [0.0; MAX_BARRIER_ROWS],
+            last_rows_a: 0,
+            last_rows_b: 0,
             n_hard: 0,
             n_rows: 0,
             k_prime_prev: k,
@@ -520,6 +549,23 @@ impl<const N: usize> Controller<N> {
         self.limits.as_ref()
     }
 
+    /// The QP instances that the last step solved, borrowed from the controller's own buffers
+    /// (no copy, no allocation): stage A always when the step reached the QP, stage B only
+    /// when `u_A` violated one of its rows (else its slices are empty). For comparing the
+    /// solver with others on the controller's own problems (`examples/dump_qp.rs`); not API.
+    #[doc(hidden)]
+    pub fn last_qp(&self) -> LastQp<'_, N> {
+        let (na, nb) = (self.last_rows_a, self.last_rows_b);
+        LastQp {
+            kd: self.state.kd,
+            force_a: &self.force_a[..na],
+            force_b: &self.force_b[..na],
+            limit_a: &self.limit_a[..nb],
+            limit_b: &self.limit_b[..nb],
+            n_hard: if nb > 0 { self.n_hard } else { 0 },
+        }
+    }
+
     /// The effort limits and the largest change of the command per period, both shrunk by
     /// [`LIMIT_SHRINK`]: what the hard rows and the last clamp hold the command to.
     fn shrunk_limits(&self) -> (JointVec<N>, f64) {
@@ -549,6 +595,7 @@ impl<const N: usize> Controller<N> {
     pub fn step(&mut self, input: &StepInput<N>) -> Command<N> {
         self.state = StepState::new(input.time);
         self.timing = StepTiming::default();
+        (self.last_rows_a, self.last_rows_b) = (0, 0);
         let torque = self
             .checks(input)
             .and_then(|()| self.dynamics(input))
@@ -969,6 +1016,7 @@ impl<const N: usize> Controller<N> {
                 self.force_b[k] = self.rows_b[i] - a.dot(&km);
             }
         }
+        self.last_rows_a = n_tool;
         let pa =
             self.qp
                 .solve_prioritized(&kd, &self.force_a[..n_tool], &self.force_b[..n_tool], 0);
@@ -1029,6 +1077,7 @@ impl<const N: usize> Controller<N> {
                 self.limit_a[i] = coef;
                 self.limit_b[i] = rhs;
             }
+            self.last_rows_b = m;
             let pb = self.qp_limits.solve_prioritized(
                 &JointVec::<N>::zeros(),
                 &self.limit_a[..m],

@@ -55,9 +55,12 @@ pub use status::{FaultReason, QpRecord, StepFlag, StepFlags, StepStatus};
 pub use step_io::{Command, ExternalEstimate, Reference, StepInput, StepRecord, StepTiming};
 
 /// The stages of the compliance variation, reachable for the stage benchmark
-/// (`benches/step.rs`, `stage/variation`) only. Not API: they may change with the controller.
+/// (`benches/step.rs`, `stage/variation`) only, and the view of a step's QP instances
+/// ([`Controller::last_qp`], `examples/dump_qp.rs`). Not API: they may change with the
+/// controller.
 #[doc(hidden)]
 pub mod internal {
+    pub use crate::controller::LastQp;
     pub use crate::lyapunov::choose_alpha;
     pub use crate::tank::{dissipated_power, stiffness_power, Tank};
     pub use crate::variation::stiffness_variation;
