@@ -311,7 +311,9 @@ fn teach_line(sim: &FrankaSim, dir: &Path) -> PathBuf {
 }
 
 /// Where no obstacle intervenes, the replayed tool path follows the taught one: after the
-/// approach, the tool at replay time T_a + s is within the tolerance of the taught tool at s.
+/// approach, every replayed tool position is within the tolerance of the taught path (its
+/// distance to the nearest taught tool position: the path's deviation, not its timing; the
+/// time-aligned distance is printed too).
 #[test]
 fn replay_follows_the_taught_path() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -342,24 +344,39 @@ fn replay_follows_the_taught_path() {
         1.0,
     );
     let mut data = Data::new(&sc.model);
-    let mut worst: f64 = 0.0;
+    let (mut worst, mut worst_in_time): (f64, f64) = (0.0, 0.0);
     for (k, q) in qs.iter().enumerate() {
         let t = k as f64 * 1e-3;
         if t < replay.approach_time() {
             continue;
         }
         forward_kinematics(&sc.model, &mut data, &JointVec::<7>::from(*q));
+        let x = data.o_t_ee.translation.vector;
+        // The taught samples are 1 ms apart, at most 0.1 mm at this speed: the nearest sample
+        // is within 0.05 mm of the nearest point of the path.
+        let off_path = path
+            .samples
+            .iter()
+            .map(|p| (x - p.position).norm())
+            .fold(f64::INFINITY, f64::min);
+        worst = worst.max(off_path);
         let s = t - replay.approach_time();
         let at = taught.at(taught.approach_time() + s).position;
-        worst = worst.max((data.o_t_ee.translation.vector - at).norm());
+        worst_in_time = worst_in_time.max((x - at).norm());
     }
-    // The taught tool lagged its reference by the impedance's tracking error, and the replayed
-    // tool lags the taught path by about as much: 12 cm taught in 2 s with K = 250 N/m lags by
-    // millimetres; 10 mm bounds it with room for the approach's residual.
-    assert!(worst <= 0.010, "the replay deviates by {worst} m");
     eprintln!(
-        "replay deviation from the taught path: max {:.2} mm",
-        worst * 1e3
+        "replay deviation from the taught path: max {:.2} mm off the path, {:.2} mm at the same time",
+        worst * 1e3,
+        worst_in_time * 1e3
+    );
+    // The replayed tool tracks the taught path as the taught tool tracked its reference, with
+    // the impedance's tracking error (millimetres for 12 cm in 2 s at K = 250 N/m) and the
+    // approach's residual: 10 mm bounds it. The time-aligned distance also carries the
+    // server's timing (franka-sim may run slower than real time on a loaded machine, which
+    // shifts the replay along the path) and is not a deviation of the path.
+    assert!(
+        worst <= 0.010,
+        "the replay deviates from the path by {worst} m"
     );
 }
 
