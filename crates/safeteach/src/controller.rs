@@ -838,13 +838,11 @@ impl<const N: usize> Controller<N> {
         let np = self.protected.len();
         let mut point_states = [bs; MAX_PROTECTED];
         if np > 0 {
+            // With `P = M⁻¹ J_p,linᵀ` (three solves with the Cholesky factor, M symmetric):
+            // W_p = Pᵀ Jᵀ and J_p,lin M⁻¹ r = Pᵀ r; P is also the row's sensitivity to a
+            // joint-torque error.
             let l = &self.data.mass_chol;
-            let mut minv_jt: SMatrix<f64, N, 6> = jac.transpose();
-            forward_substitute(l, &mut minv_jt);
-            back_substitute(l, &mut minv_jt);
-            let mut minv_r = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
-            forward_substitute(l, &mut minv_r);
-            back_substitute(l, &mut minv_r);
+            let r_q = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
             for (k, p) in self.protected.iter().enumerate() {
                 let pk = point_kinematics(&self.model, &self.data, &p.frame, &p.offset);
                 let jlin: SMatrix<f64, 3, N> = pk.jacobian.fixed_rows::<3>(0).into_owned();
@@ -855,8 +853,8 @@ impl<const N: usize> Controller<N> {
                 point_states[k] = BarrierState {
                     rho: pk.position,
                     v: pk.velocity.fixed_rows::<3>(0).into_owned(),
-                    w: jlin * minv_jt,
-                    c: -(jlin * minv_r + pk.jdot_qd.fixed_rows::<3>(0)),
+                    w: minv_jlin_t.tr_mul(&jac.transpose()),
+                    c: -(minv_jlin_t.tr_mul(&r_q) + pk.jdot_qd.fixed_rows::<3>(0)),
                     phi_v: Vector3::zeros(),
                     kd: st.kd,
                     lin_per_torque: SMatrix::<f64, 3, MAX_JOINTS>::from_fn(|i, j| {
