@@ -130,45 +130,54 @@ fn scenario_beside(file: &Path) -> PathBuf {
 
 fn human(s: &TeachSummary, out: &Path) -> String {
     let mm = |x: Option<f64>| x.map_or("—".into(), |m| format!("{:+.2} mm", m * 1e3));
+    let (run, r) = (&s.run, &s.robot);
+    let verdict = |v: &safeteach_sim::summary::Verdict| if v.value { "yes" } else { "NO" };
     [
         format!(
             "scenario     {} ({}), robot {} (FCI {})",
-            s.scenario, s.source, s.robot, s.fci
+            run.scenario.name, run.scenario.source, r.address, r.fci
         ),
         format!(
             "cycles       {} logged of {} ({:.2} %), {} dropped, {:.3} s",
-            s.logged,
-            s.cycles,
-            s.logged_share * 100.0,
-            s.dropped,
-            s.duration_s
+            r.logged,
+            r.cycles,
+            r.logged_share * 100.0,
+            r.dropped,
+            r.duration_s
         ),
         format!(
             "min margin   {} (at t = {} s)",
-            mm(s.min_margin_m),
-            s.min_margin_time_s
+            mm(run.closest.min_margin_m),
+            run.closest
+                .min_margin_time_s
                 .map_or("—".into(), |t| format!("{t:.3}"))
         ),
         format!(
             "active       {} steps in {} intervals",
-            s.active_steps,
-            s.active_intervals.len()
+            run.active_steps,
+            run.active_intervals.len()
+        ),
+        format!("safe         {}: {}", verdict(&run.safe), run.safe.reason),
+        format!(
+            "passive      {}: {}",
+            verdict(&run.passive),
+            run.passive.reason
         ),
         format!(
             "limit_rate   changed the command in {} steps",
-            s.rate_limited_steps
+            r.rate_limited_steps
         ),
         format!(
             "callback     p50 {} ns, p99.9 {} ns, max {} ns",
-            s.callback_ns.p50, s.callback_ns.p999, s.callback_ns.max
+            r.callback_ns.p50, r.callback_ns.p999, r.callback_ns.max
         ),
         format!(
             "stop         {:?}{}",
-            s.stop,
-            s.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
+            r.stop,
+            r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
         ),
         format!(
-            "outputs      log.csv, summary.json, report.html in {}",
+            "outputs      log.csv, summary.json, report.html, figures in {}",
             out.display()
         ),
     ]

@@ -129,8 +129,8 @@ fn sigint_stops_cleanly_and_the_recording_replays() {
     let err = stderr.join().unwrap();
     assert_eq!(o.status.code(), Some(0), "{err}\n{}", text(&o.stdout));
     let s = summary(&out);
-    assert_eq!(s["stop"], "ctrl_c");
-    assert_eq!(s["exit_status"], 0);
+    assert_eq!(s["robot"]["stop"], "ctrl_c");
+    assert_eq!(s["robot"]["exit_status"], 0);
     assert_eq!(sim.reflex_lines(), Vec::<String>::new());
     let taught = std::fs::read_to_string(&rec).unwrap();
     assert_eq!(
@@ -139,7 +139,7 @@ fn sigint_stops_cleanly_and_the_recording_replays() {
     );
     assert_eq!(
         taught.lines().count() as u64 - 1,
-        s["logged"].as_u64().unwrap()
+        s["robot"]["logged"].as_u64().unwrap()
     );
     assert!(dir.join("taught.csv.scenario.toml").exists());
     // Replay reads the path and the scenario beside it.
@@ -190,13 +190,13 @@ fn server_killed_exits_4_with_a_complete_log() {
         "{err}"
     );
     let s = summary(&out);
-    assert_eq!(s["exit_status"], 4);
+    assert_eq!(s["robot"]["exit_status"], 4);
     let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
     let width = log.lines().next().unwrap().split(',').count();
     assert!(log.lines().skip(1).all(|l| l.split(',').count() == width));
     assert_eq!(
         log.lines().count() as u64 - 1,
-        s["logged"].as_u64().unwrap()
+        s["robot"]["logged"].as_u64().unwrap()
     );
 }
 
@@ -265,7 +265,7 @@ fn reference_through_a_sphere_stops_at_d_s_without_a_reflex() {
     );
     assert_eq!(sim.reflex_lines(), Vec::<String>::new());
     let s = summary(&out);
-    assert!(s["logged_share"].as_f64().unwrap() >= 0.99, "{s}");
+    assert!(s["robot"]["logged_share"].as_f64().unwrap() >= 0.99, "{s}");
     assert!(s["active_steps"].as_u64().unwrap() > 0, "{s}");
     let sc = TeachScenario::from_path(&root().join("scenarios/fr3_sphere.toml")).unwrap();
     // The sphere is placed from the tool's start position: the first logged q.
@@ -276,6 +276,96 @@ fn reference_through_a_sphere_stops_at_d_s_without_a_reflex() {
     let min = d.iter().copied().fold(f64::INFINITY, f64::min);
     // The verdict's limit: 1 mm inside D_s = 0.05 m.
     assert!(min >= 0.05 - 1e-3, "closest {min} m");
+    outputs_as_simulate(&out, &sc, &qs);
+}
+
+/// The outputs of a teach run with one sphere are `simulate`'s: `summary.json` parses as the
+/// simulator's `Summary` (the robot's facts beside it under `robot`) with the safety verdict
+/// recomputed from the logged `q`; `report.html` embeds Figs. 2–5 and has the robot's section;
+/// `log.csv` starts with `simulate`'s columns for seven joints and one obstacle (without the
+/// twin's and the operator's), in their order, and continues with the robot's.
+fn outputs_as_simulate(out: &Path, sc: &TeachScenario, qs: &[[f64; 7]]) {
+    use safeteach_sim::summary::Summary;
+    let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let run: Summary = serde_json::from_str(&text).expect("summary.json is simulate's Summary");
+    let teach: safeteach_franka::summary::TeachSummary =
+        serde_json::from_str(&text).expect("summary.json is a TeachSummary");
+    assert_eq!(teach.run, run);
+    assert_eq!(run.scenario.name, "fr3_sphere");
+    assert_eq!(run.steps as u64, teach.robot.logged);
+    assert_eq!(run.steps, qs.len());
+    assert!(
+        run.active_steps > 0 && !run.active_intervals.is_empty(),
+        "{text}"
+    );
+    assert!(run.safe.value, "{}", run.safe.reason);
+    assert!(run.passive.value, "{}", run.passive.reason);
+    assert!(run.statuses_seen.contains_key("constrained"), "{text}");
+    assert!(run.k_c.is_some() && run.min_h.is_some() && run.min_tank_energy.is_some());
+    // The closest approach is the one recomputed from the logged q with the scenario's model,
+    // to the sphere where the session anchored it.
+    assert_eq!(run.obstacles.len(), 1);
+    let o = &run.obstacles[0];
+    assert_eq!(o.safety_distance_m, 0.05);
+    let center = nalgebra::Vector3::from(o.center_m);
+    let want = distances(qs, sc, &center)
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+        - 0.05;
+    let got = run.closest.min_margin_m.unwrap();
+    assert!(
+        (got - want).abs() < 1e-12,
+        "summary {got} m, recomputed {want} m"
+    );
+    assert_eq!(o.closest.min_margin_m, run.closest.min_margin_m);
+
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for stem in [
+        "fig2_path",
+        "fig3_barrier",
+        "fig4_force_stiffness",
+        "fig5_torques",
+    ] {
+        assert!(out.join(format!("{stem}.png")).exists(), "{stem}.png");
+        assert!(out.join(format!("{stem}.svg")).exists(), "{stem}.svg");
+        assert!(
+            html.contains(&format!("{stem}.png")),
+            "report without {stem}"
+        );
+    }
+    assert!(html.matches("data:image/png;base64,").count() >= 4);
+    assert!(html.contains("id=\"verdict-safe\"") && html.contains("id=\"robot\""));
+    assert!(
+        html.contains("reference path"),
+        "Fig. 2's ρ_un is not explained"
+    );
+
+    let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    let head: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+    let sim: Vec<String> = safeteach_sim::log::log_columns(7, 1)
+        .into_iter()
+        .filter(|c| {
+            !(c.starts_with("tau_un")
+                || c.starts_with("rho_un_")
+                || (c.starts_with("fext") && !c.starts_with("fext_hat")))
+        })
+        .collect();
+    // t, 4 × 7 joint columns, rho and v, 9 of the obstacle, 30 of the controls, 10 powers and
+    // energies, fext_hat, 5 of the status.
+    assert_eq!(sim.len(), 1 + 28 + 6 + 9 + 30 + 10 + 6 + 5, "{sim:?}");
+    assert_eq!(
+        head[..sim.len()],
+        sim.iter().map(String::as_str).collect::<Vec<_>>()[..]
+    );
+    for c in [
+        "tau_sent1",
+        "tau_ext7",
+        "rate_limited",
+        "success_rate",
+        "robot_time_ms",
+    ] {
+        assert!(head[sim.len()..].contains(&c), "no robot column {c}");
+    }
 }
 
 /// A straight line taught with the controller (no obstacle), recorded, and replayed.

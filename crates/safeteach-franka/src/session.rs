@@ -7,8 +7,8 @@ use crate::model_check::ModelComparison;
 use crate::plan::TeachScenario;
 use crate::record::{CycleRecord, RING_CAPACITY};
 use crate::replay::{ReplayReference, TaughtPath};
-use crate::summary::{StopReason, TeachSummary};
-use crate::writer::{Writer, WriterStats};
+use crate::summary::{SessionFacts, StopReason, TeachSummary};
+use crate::writer::{Truth, Writer, WriterStats};
 use franka::{
     limit_rate_torques, motion_finished, FciVersion, RealtimeConfig, Robot, RobotState, Torques,
     DELTA_T, MAX_CUTOFF_FREQUENCY, MAX_TORQUE_RATE,
@@ -261,8 +261,19 @@ pub fn run(
         log: opts.out.join("log.csv"),
         record: opts.record.clone(),
         obstacles: anchored.obstacles.len(),
+        truth: Truth {
+            model: scenario.model.clone(),
+            obstacles: anchored.obstacles.clone(),
+            velocities: anchored.obstacle_velocities.clone(),
+            a_br: scenario.file.controller.a_br,
+        },
     }
     .start(consumer)?;
+    let k_c = match &law {
+        Law::Controller(c) => Some(c.k_c()),
+        Law::JointDamping { .. } => None,
+    };
+    let started = std::time::Instant::now();
     let dropped = Arc::new(AtomicU64::new(0));
     say(&format!("torque control for {duration} s (Ctrl-C stops)"));
     let mut cb = Callback {
@@ -301,17 +312,27 @@ pub fn run(
         (None, _) => StopReason::Duration,
     };
     let summary = TeachSummary::new(
-        scenario,
-        opts,
-        version,
-        comparison,
-        warnings,
         &stats,
-        dropped.load(Ordering::Relaxed),
-        stop,
-        error.as_ref(),
+        &SessionFacts {
+            scenario,
+            opts,
+            version,
+            comparison,
+            warnings,
+            obstacles: &anchored.obstacles,
+            k_c,
+            dropped: dropped.load(Ordering::Relaxed),
+            stop,
+            error: error.as_ref(),
+            wall_s: started.elapsed().as_secs_f64(),
+        },
     );
-    summary.write(&opts.out)?;
+    let velocities: Vec<[f64; 3]> = anchored
+        .obstacle_velocities
+        .iter()
+        .map(|v| [v.x, v.y, v.z])
+        .collect();
+    summary.write(&opts.out, &stats, &anchored.obstacles, &velocities)?;
     Ok(Session {
         summary,
         stats,
@@ -390,6 +411,8 @@ impl Callback {
             tau: out.tau.into(),
             tau_command: command,
             tau_sent: sent,
+            tau_nominal: out.tau_nominal.into(),
+            reference_position: reference.position.into(),
             rate_limited: sent != command,
             tool_position,
             tool_orientation_xyzw,

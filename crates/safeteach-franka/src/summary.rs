@@ -1,4 +1,7 @@
-//! `summary.json` and `report.html` of a session on the robot.
+//! `summary.json` and `report.html` of a session on the robot: `simulate`'s
+//! [`Summary`] (the same keys, the same safety and passivity verdicts, recomputed from the
+//! logged cycles after the run) with the robot's own facts in the key `robot`, and
+//! `simulate`'s report with Figs. 2–5 and a section on the robot.
 
 use crate::error::{io_error, TeachError};
 use crate::model_check::ModelComparison;
@@ -6,9 +9,16 @@ use crate::plan::TeachScenario;
 use crate::session::TeachOptions;
 use crate::writer::WriterStats;
 use franka::FciVersion;
+use safeteach::{Obstacle, Settings, StepFlag, StepFlags, StepStatus, MAX_OBSTACLES};
+use safeteach_sim::figures::{write_figures, FigureData};
+use safeteach_sim::summary::{
+    active_intervals, passivity, BodyClearance, Interval, MinMargin, ObstacleSummary,
+    Percentiles as SimPercentiles, ScenarioInfo, Shape, StiffnessRange, Summary, TwinSummary,
+    Verdict,
+};
+use safeteach_sim::truth::{Approach, RunTruth};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
-
+use std::path::{Path, PathBuf};
 /// Why the motion ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -63,15 +73,11 @@ pub struct ModelCheck {
     pub agrees: bool,
 }
 
-/// `summary.json`.
+/// What only a session on the robot has: the key `robot` of `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TeachSummary {
-    /// Scenario name.
-    pub scenario: String,
-    /// Scenario file.
-    pub source: String,
+pub struct RobotSummary {
     /// Robot address.
-    pub robot: String,
+    pub address: String,
     /// FCI version (`V10` FR3, `V5` Panda).
     pub fci: String,
     /// The law (`controller`, or the plumbing tests' `joint_damping`).
@@ -92,18 +98,6 @@ pub struct TeachSummary {
     pub rate_limited_steps: usize,
     /// Their first times (s), at most 20.
     pub rate_limited_times_s: Vec<f64>,
-    /// Smallest margin to an obstacle (m; the controller's, from the measured `q`).
-    pub min_margin_m: Option<f64>,
-    /// Its time (s).
-    pub min_margin_time_s: Option<f64>,
-    /// Steps where the constraint changed the command.
-    pub active_steps: usize,
-    /// Intervals in which it did (s).
-    pub active_intervals: Vec<(f64, f64)>,
-    /// Steps by status.
-    pub statuses: std::collections::BTreeMap<String, usize>,
-    /// Smallest tank energy (J).
-    pub min_tank_energy: Option<f64>,
     /// Callback wall time (ns).
     pub callback_ns: Percentiles,
     /// Model comparison at the start.
@@ -118,31 +112,250 @@ pub struct TeachSummary {
     pub exit_status: u8,
 }
 
+/// `summary.json`: `simulate`'s [`Summary`] (its keys at the top level; `unguided`, the twin a
+/// robot does not have, holds nulls) and the robot's facts under `robot`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TeachSummary {
+    /// What `simulate`'s summary has.
+    #[serde(flatten)]
+    pub run: Summary,
+    /// What only the robot has.
+    pub robot: RobotSummary,
+}
+
+/// `Some(x)` for a finite `x`.
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+fn min_margin(a: Option<Approach>) -> MinMargin {
+    MinMargin {
+        min_margin_m: a.and_then(|a| finite(a.margin_m)),
+        min_margin_time_s: a.and_then(|a| finite(a.time_s)),
+        min_margin_body: None,
+    }
+}
+
+/// What [`TeachSummary::new`] is made of besides the writer's statistics.
+pub struct SessionFacts<'a> {
+    /// The scenario.
+    pub scenario: &'a TeachScenario,
+    /// The options.
+    pub opts: &'a TeachOptions,
+    /// The FCI version.
+    pub version: FciVersion,
+    /// The model comparison at the start.
+    pub comparison: Option<ModelComparison>,
+    /// Warnings given at the start.
+    pub warnings: Vec<String>,
+    /// The obstacles as anchored at the start, and their velocities (m/s).
+    pub obstacles: &'a [Obstacle],
+    /// `k_C` of (54) (`None` for the plumbing law).
+    pub k_c: Option<f64>,
+    /// Records dropped because the ring was full.
+    pub dropped: u64,
+    /// Why the motion ended.
+    pub stop: StopReason,
+    /// The error that ended it.
+    pub error: Option<&'a TeachError>,
+    /// Wall time of the session's torque loop (s).
+    pub wall_s: f64,
+}
+
+/// `simulate`'s summary of the logged cycles ([`safeteach_sim::summary::summary`]'s
+/// definitions): the safety verdict is [`RunTruth::safety`] of the tool states recomputed from
+/// the logged `q`, `q̇` with the controller's model; a motion that a robot error ended counts
+/// as the simulator's plant failure (at the last logged cycle).
+pub fn run_summary(stats: &WriterStats, f: &SessionFacts<'_>) -> Summary {
+    let s = &stats.samples;
+    let settings: &Settings = &f.scenario.file.controller;
+    let dt = settings.dt;
+    let n = s.len();
+    let bodies = vec!["tool".to_string()];
+    let failure = f.error.map(|_| n.saturating_sub(1)).filter(|_| n > 0);
+    let truth = RunTruth::from_tools(&stats.tools, s, f.obstacles, &bodies, failure, n);
+    let safety = truth.safety();
+    let active_steps = s.iter().filter(|x| x.record.active()).count();
+    let regular = || {
+        s.iter()
+            .filter(|x| !matches!(x.record.status, StepStatus::Fault(_)))
+    };
+    let k_trans = || regular().flat_map(|x| (0..3).map(move |i| x.record.k_prime[(i, i)]));
+    let k_min = k_trans().fold(f64::INFINITY, f64::min);
+    let k_max = k_trans().fold(f64::NEG_INFINITY, f64::max);
+    let d_max = regular()
+        .flat_map(|x| (0..3).map(move |i| x.record.d_prime[(i, i)]))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let tank_min = s
+        .iter()
+        .map(|x| x.record.tank_energy)
+        .fold(f64::INFINITY, |b, c| if c < b { c } else { b });
+    let max_abs_tau = s
+        .iter()
+        .flat_map(|x| x.tau.iter())
+        .fold(0.0, |m: f64, x| m.max(x.abs()));
+    let max_rate = s
+        .iter()
+        .map(|x| x.record.max_torque_rate)
+        .fold(0.0, f64::max);
+    let flags = s
+        .iter()
+        .fold(StepFlags::default(), |a, x| a | x.record.flags);
+    let mut statuses_seen = std::collections::BTreeMap::new();
+    for x in s {
+        let name = if stats.controller {
+            x.record.status.as_str().to_string()
+        } else {
+            "joint_damping".to_string()
+        };
+        *statuses_seen.entry(name).or_default() += 1;
+    }
+    let obstacles = f
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let (center_m, safety_distance_m) = match o {
+                Obstacle::Sphere(sp) => (sp.center, sp.safety_distance),
+                Obstacle::Capsule(c) => {
+                    (std::array::from_fn(|k| 0.5 * (c.a[k] + c.b[k])), c.radius)
+                }
+                Obstacle::Cuboid(b) => (b.center, 0.0),
+                Obstacle::Plane(p) => (p.point, 0.0),
+            };
+            ObstacleSummary {
+                shape: Shape::of(o),
+                center_m,
+                safety_distance_m,
+                geometry: Some(*o),
+                closest: min_margin(truth.closest_per_obstacle.get(i).copied()),
+                per_body: Vec::<BodyClearance>::new(),
+            }
+        })
+        .collect();
+    let file = &f.scenario.file;
+    Summary {
+        name: file.name.clone(),
+        scenario: ScenarioInfo {
+            name: file.name.clone(),
+            source: f.scenario.source.clone(),
+            description: file.description.clone(),
+        },
+        form: settings.form,
+        seed: file.seed,
+        dt_s: dt,
+        steps: n,
+        duration_s: n as f64 * dt,
+        obstacles,
+        min_h: truth.min_h.and_then(|b| finite(b.h)),
+        min_h_time_s: truth.min_h.and_then(|b| finite(b.time_s)),
+        closest: min_margin(truth.closest),
+        active_intervals: active_intervals(s, dt)
+            .into_iter()
+            .map(|[a, b]| Interval(a, b))
+            .collect(),
+        active_steps,
+        active_time_s: active_steps as f64 * dt,
+        stiffness: StiffnessRange {
+            k_nominal: [
+                settings.stiffness[0],
+                settings.stiffness[1],
+                settings.stiffness[2],
+            ],
+            k_min: finite(k_min),
+            k_max: finite(k_max),
+            d_max: finite(d_max),
+        },
+        min_tank_energy: finite(tank_min),
+        delta: settings.tank.lower_bound,
+        max_abs_tau: finite(max_abs_tau),
+        max_abs_tau_rate: finite(max_rate),
+        effort_limit_exceeded_steps: s
+            .iter()
+            .filter(|x| x.record.flags.contains(StepFlag::EffortLimit))
+            .count(),
+        qp_time_ns: SimPercentiles::of(s.iter().map(|x| x.timing.qp_ns).collect()),
+        step_time_ns: SimPercentiles::of(s.iter().map(|x| x.step_ns).collect()),
+        flags_seen: flags.iter().map(|f| f.as_str().to_string()).collect(),
+        statuses_seen,
+        k_c: f.k_c.and_then(finite),
+        wall_s: f.wall_s,
+        plant_failure_time_s: truth.plant_failure.and_then(|p| finite(p.time_s)),
+        unguided: TwinSummary {
+            closest: MinMargin::default(),
+            min_h: None,
+            active_time_s: 0.0,
+        },
+        safe: Verdict {
+            value: safety.is_safe(),
+            reason: safety.reason(),
+        },
+        passive: if stats.controller {
+            passivity(s, settings.tank.lower_bound)
+        } else {
+            Verdict {
+                value: false,
+                reason: "the plumbing law (joint damping) has no energy tank".into(),
+            }
+        },
+    }
+}
+
+/// The data of Figs. 2–5 from the logged cycles. No twin runs on a robot: `ρ_un` of Fig. 2 is
+/// the reference path `ρ_d`; the wrench of Fig. 4 is the estimate `F̂_ext` (a robot does not
+/// know the true one); `τ_un` of Fig. 5 is the nominal impedance's torque, as in `simulate`.
+pub fn figure_data(
+    stats: &WriterStats,
+    obstacles: &[Obstacle],
+    velocities: &[[f64; 3]],
+    dt: f64,
+) -> FigureData {
+    let s = &stats.samples;
+    let m = obstacles.len().min(MAX_OBSTACLES);
+    FigureData {
+        t: s.iter().map(|x| x.record.time).collect(),
+        rho: stats
+            .tools
+            .iter()
+            .map(|t| [t.rho.x, t.rho.y, t.rho.z])
+            .collect(),
+        rho_un: stats.reference.clone(),
+        obstacles: obstacles.iter().take(m).copied().collect(),
+        obstacle_velocities: velocities.iter().take(m).copied().collect(),
+        h: (0..m)
+            .map(|i| stats.tools.iter().map(|t| t.h[i]).collect())
+            .collect(),
+        fext: s
+            .iter()
+            .map(|x| std::array::from_fn(|i| x.record.fext_hat[i]))
+            .collect(),
+        k_diag: s
+            .iter()
+            .map(|x| std::array::from_fn(|i| x.record.k_prime[(i, i)]))
+            .collect(),
+        tau: (0..7)
+            .map(|j| s.iter().map(|x| x.tau[j]).collect())
+            .collect(),
+        tau_un: (0..7)
+            .map(|j| s.iter().map(|x| x.tau_nominal[j]).collect())
+            .collect(),
+        active_intervals: active_intervals(s, dt),
+        clearance: Vec::new(),
+    }
+}
+
 impl TeachSummary {
-    /// From the writer's statistics.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        scenario: &TeachScenario,
-        opts: &TeachOptions,
-        version: FciVersion,
-        comparison: Option<ModelComparison>,
-        warnings: Vec<String>,
-        stats: &WriterStats,
-        dropped: u64,
-        stop: StopReason,
-        error: Option<&TeachError>,
-    ) -> Self {
+    /// From the writer's statistics and the session's facts.
+    pub fn new(stats: &WriterStats, f: &SessionFacts<'_>) -> Self {
         let (cycles, duration_s) = match (stats.first_ms, stats.last_ms) {
             (Some(a), Some(b)) => (b - a + 1, (b - a) as f64 * 1e-3),
             _ => (0, 0.0),
         };
         let logged = stats.rows as u64;
-        Self {
-            scenario: scenario.file.name.clone(),
-            source: scenario.source.clone(),
-            robot: opts.address.clone(),
-            fci: format!("{version:?}"),
-            law: match opts.law {
+        let robot = RobotSummary {
+            address: f.opts.address.clone(),
+            fci: format!("{:?}", f.version),
+            law: match f.opts.law {
                 crate::law::LawChoice::Controller => "controller".into(),
                 crate::law::LawChoice::JointDamping(_) => "joint_damping".into(),
             },
@@ -154,122 +367,177 @@ impl TeachSummary {
             } else {
                 logged as f64 / cycles as f64
             },
-            dropped,
+            dropped: f.dropped,
             min_success_rate: stats.min_success_rate,
             rate_limited_steps: stats.rate_limited.len(),
             rate_limited_times_s: stats.rate_limited.iter().take(20).copied().collect(),
-            min_margin_m: stats.min_margin.map(|m| m.0),
-            min_margin_time_s: stats.min_margin.map(|m| m.1),
-            active_steps: stats.active_steps,
-            active_intervals: stats.active_intervals.clone(),
-            statuses: stats.statuses.clone(),
-            min_tank_energy: stats.min_tank,
             callback_ns: Percentiles::of(&stats.callback_ns),
-            model_check: comparison.map(|c| ModelCheck {
+            model_check: f.comparison.map(|c| ModelCheck {
                 mass_relative: c.mass_relative,
                 gravity_abs_nm: c.gravity_abs,
                 agrees: c.agrees(),
             }),
-            warnings,
-            stop,
-            error: error.map(|e| e.to_string()),
-            exit_status: error.map_or(crate::error::exit::OK, TeachError::exit_status),
+            warnings: f.warnings.clone(),
+            stop: f.stop,
+            error: f.error.map(|e| e.to_string()),
+            exit_status: f
+                .error
+                .map_or(crate::error::exit::OK, TeachError::exit_status),
+        };
+        Self {
+            run: run_summary(stats, f),
+            robot,
         }
     }
 
-    /// Writes `summary.json` and `report.html` into `out`.
-    pub fn write(&self, out: &Path) -> Result<(), TeachError> {
+    /// Writes `summary.json`, Figs. 2–5 (when there is an obstacle and a controller step to
+    /// draw) and `report.html` into `out`.
+    pub fn write(
+        &self,
+        out: &Path,
+        stats: &WriterStats,
+        obstacles: &[Obstacle],
+        velocities: &[[f64; 3]],
+    ) -> Result<(), TeachError> {
         let json = out.join("summary.json");
-        let text = serde_json::to_string_pretty(self).map_err(|e| TeachError::Io {
-            file: json.display().to_string(),
-            source: std::io::Error::other(e),
-        })?;
+        let text = serde_json::to_value(self)
+            .and_then(|v| serde_json::to_string_pretty(&v))
+            .map_err(|e| TeachError::Io {
+                file: json.display().to_string(),
+                source: std::io::Error::other(e),
+            })?;
         std::fs::write(&json, text + "\n").map_err(io_error(&json))?;
+        // A figure that cannot be drawn leaves the report without it (and says why); the
+        // summary and the log are written all the same.
+        let (figures, why): (Vec<PathBuf>, Option<String>) =
+            if !stats.controller || obstacles.is_empty() || stats.samples.is_empty() {
+                (
+                    Vec::new(),
+                    Some("the session had no obstacle or no controller step".into()),
+                )
+            } else {
+                let d = figure_data(stats, obstacles, velocities, self.run.dt_s);
+                match write_figures(&d, out) {
+                    Ok(f) => (f, None),
+                    Err(e) => (Vec::new(), Some(format!("they could not be drawn: {e}"))),
+                }
+            };
         let html = out.join("report.html");
-        std::fs::write(&html, self.report_html()).map_err(io_error(&html))
+        let text = self
+            .report_html(&figures, why.as_deref())
+            .map_err(|e| TeachError::Io {
+                file: html.display().to_string(),
+                source: std::io::Error::other(e.to_string()),
+            })?;
+        std::fs::write(&html, text).map_err(io_error(&html))
     }
 
-    /// A self-contained HTML page with the summary.
-    pub fn report_html(&self) -> String {
+    /// `simulate`'s report of [`TeachSummary::run`] with the figures, retitled for the robot,
+    /// with a section on the robot before "What was run".
+    /// `no_figures` says why there are none.
+    pub fn report_html(
+        &self,
+        figures: &[PathBuf],
+        no_figures: Option<&str>,
+    ) -> Result<String, safeteach_sim::figures::FigureError> {
+        let page = safeteach_sim::report::render_html(
+            &self.run,
+            figures,
+            &safeteach_sim::report::utc_now(),
+        )?;
+        let page = page
+            .replacen("safeteach simulation report", "safeteach robot report", 1)
+            .replacen("<h1>Simulation report: ", "<h1>Robot report: ", 1)
+            .replacen(" s simulated.", " s on the robot.", 1);
+        Ok(page.replacen(
+            "<h2>What was run</h2>",
+            &(self.robot_section(no_figures) + "<h2>What was run</h2>"),
+            1,
+        ))
+    }
+
+    /// The report's section on the robot.
+    fn robot_section(&self, no_figures: Option<&str>) -> String {
         let esc = |s: &str| {
             s.replace('&', "&amp;")
                 .replace('<', "&lt;")
                 .replace('>', "&gt;")
         };
-        let mm = |x: Option<f64>| x.map_or("—".into(), |m| format!("{:+.2} mm", m * 1e3));
+        let r = &self.robot;
         let rows = [
-            ("scenario", format!("{} ({})", self.scenario, self.source)),
             (
                 "robot",
-                format!("{} (FCI {}), law {}", self.robot, self.fci, self.law),
+                format!("{} (FCI {}), law {}", r.address, r.fci, r.law),
             ),
             (
                 "cycles",
                 format!(
-                    "{} logged of {} ({:.2} %), {} dropped; {:.3} s",
-                    self.logged,
-                    self.cycles,
-                    self.logged_share * 100.0,
-                    self.dropped,
-                    self.duration_s
+                    "{} logged of {} ({:.2} %), {} dropped; {:.3} s of robot time",
+                    r.logged,
+                    r.cycles,
+                    r.logged_share * 100.0,
+                    r.dropped,
+                    r.duration_s
                 ),
             ),
             (
-                "min margin",
-                format!(
-                    "{} (at t = {:?} s)",
-                    mm(self.min_margin_m),
-                    self.min_margin_time_s
-                ),
-            ),
-            (
-                "active",
-                format!(
-                    "{} steps in {} intervals",
-                    self.active_steps,
-                    self.active_intervals.len()
-                ),
+                "command success rate",
+                r.min_success_rate
+                    .map_or("—".into(), |x| format!("at least {x:.3}")),
             ),
             (
                 "limit_rate",
-                format!("changed the command in {} steps", self.rate_limited_steps),
+                format!("changed the command in {} steps", r.rate_limited_steps),
             ),
             (
                 "callback",
                 format!(
                     "p50 {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
-                    self.callback_ns.p50,
-                    self.callback_ns.p99,
-                    self.callback_ns.p999,
-                    self.callback_ns.max
+                    r.callback_ns.p50, r.callback_ns.p99, r.callback_ns.p999, r.callback_ns.max
                 ),
+            ),
+            (
+                "model check",
+                r.model_check
+                    .map_or("not done (no model from the robot)".into(), |m| {
+                        format!(
+                            "mass matrix {:.2e} relative, gravity {:.3} Nm: {}",
+                            m.mass_relative,
+                            m.gravity_abs_nm,
+                            if m.agrees { "agrees" } else { "disagrees" }
+                        )
+                    }),
             ),
             (
                 "stop",
                 format!(
                     "{:?}{} (exit status {})",
-                    self.stop,
-                    self.error
-                        .as_ref()
-                        .map_or(String::new(), |e| format!(": {e}")),
-                    self.exit_status
+                    r.stop,
+                    r.error.as_ref().map_or(String::new(), |e| format!(": {e}")),
+                    r.exit_status
                 ),
             ),
-            ("warnings", self.warnings.join("; ")),
+            ("warnings", r.warnings.join("; ")),
         ];
         let body: String = rows
             .iter()
             .map(|(k, v)| format!("<tr><th>{}</th><td>{}</td></tr>\n", esc(k), esc(v)))
             .collect();
+        let note = match no_figures {
+            None => "<p id=\"robot-figures\">On the robot there is no unguided twin: in Fig. 2 \
+                     the dashed path labelled ρ<sub>un</sub> is the reference path \
+                     ρ<sub>d</sub>; Fig. 4 shows the estimated wrench F̂<sub>ext</sub> (the true \
+                     one is not known); τ<sub>un</sub> of Fig. 5 is the nominal impedance’s \
+                     torque at the measured state, as in a simulation. The tool’s path, \
+                     distances and h are recomputed from the logged q, q̇ with the controller’s \
+                     model. The twin’s row of the headline numbers is empty.</p>\n"
+                .to_string(),
+            Some(why) => format!("<p id=\"robot-figures\">No figures: {}.</p>\n", esc(why)),
+        };
         format!(
-            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-             <title>safeteach teach: {}</title><style>body{{font-family:sans-serif;margin:2em}}\
-             th{{text-align:left;padding-right:1em;vertical-align:top}}</style></head><body>\n\
-             <h1>safeteach teach: {}</h1>\n<table>\n{body}</table>\n\
-             <p>log.csv has one row per control cycle (columns in docs/franka.md).</p>\n\
-             </body></html>\n",
-            esc(&self.scenario),
-            esc(&self.scenario)
+            "<h2 id=\"robot\">Robot</h2>\n<table class=\"run\">\n<tbody>\n{body}</tbody>\n</table>\n{note}\
+             <p>log.csv has one row per control cycle: simulate’s columns without the twin’s \
+             and the operator’s, then the robot’s (docs/franka.md).</p>\n"
         )
     }
 }

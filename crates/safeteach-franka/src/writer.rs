@@ -1,122 +1,213 @@
 //! The writer thread: drains the ring into `log.csv` (and the taught path with `--record`) and
-//! gathers what the summary needs. The columns follow `simulate`'s `log.csv`
-//! (`docs/log-columns.md`) for seven joints, without the twin's columns and the simulated
-//! operator's force, plus what the robot adds (docs/franka.md, "log.csv").
+//! keeps what the summary and the figures need. The columns are `simulate`'s (`log.csv`,
+//! `docs/log-columns.md`) for seven joints, without the twin's columns and the simulated
+//! operator's force, followed by what only the robot has (docs/franka.md, "log.csv"). As in
+//! `simulate`, `rho`, `v`, `dist` and `h` are recomputed from each row's `(q, q̇)` with the
+//! controller's model ([`Truth`]).
 
 use crate::error::{io_error, TeachError};
 use crate::record::CycleRecord;
 use crate::replay;
-use safeteach::MAX_OBSTACLES;
+use nalgebra::Vector3;
+use safeteach::barrier::shape::{shape_values, signed_distance};
+use safeteach::barrier::sphere::barrier_value;
+use safeteach::{Obstacle, StepRecord, StepTiming, MAX_OBSTACLES};
+use safeteach_dynamics::{forward_kinematics_velocity, Data, JointVec, Model};
+use safeteach_sim::run::{Joints, Sample};
+use safeteach_sim::truth::{ToolState, MAX_BODIES};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-/// The columns of the robot's `log.csv` for `obstacles` obstacles.
-pub fn log_columns(obstacles: usize) -> Vec<String> {
-    let mut c: Vec<String> = vec!["t".into()];
-    let n = |c: &mut Vec<String>, p: &str, k: usize| c.extend((1..=k).map(|j| format!("{p}{j}")));
-    for p in ["q", "qd", "tau", "tau_command", "tau_sent"] {
-        n(&mut c, p, 7);
+/// The columns of `simulate`'s `log.csv` that a robot has no value for: the unguided twin's
+/// (`tau_un*`, `rho_un_*`) and the simulated operator's true wrench (`fext1`…`fext6`).
+fn twin_or_operator(c: &str) -> bool {
+    c.starts_with("tau_un")
+        || c.starts_with("rho_un_")
+        || c.strip_prefix("fext")
+            .is_some_and(|r| r.parse::<u8>().is_ok())
+}
+
+/// The columns only the robot has, appended after `simulate`'s.
+pub fn robot_columns() -> Vec<String> {
+    let mut c = Vec::new();
+    for p in ["tau_command", "tau_sent", "tau_ext"] {
+        c.extend((1..=7).map(|j| format!("{p}{j}")));
     }
-    for p in ["rho", "v"] {
-        c.extend(["x", "y", "z"].iter().map(|a| format!("{p}_{a}")));
-    }
-    for i in 0..obstacles {
-        let sfx = if obstacles > 1 {
-            format!("_{i}")
-        } else {
-            String::new()
-        };
-        for name in ["dist", "h", "b_cbf"] {
-            c.push(format!("{name}{sfx}"));
-        }
-        c.extend((1..=6).map(|j| format!("a_cbf{j}{sfx}")));
-    }
-    for p in ["kd", "u", "du", "k", "d"] {
-        n(&mut c, p, 6);
-    }
-    for name in [
-        "stiffness_share",
-        "tank_energy",
-        "p_d",
-        "p_k",
-        "p_u",
-        "p_limits",
-        "alpha",
-        "lyapunov_v",
-        "lyapunov_h",
-    ] {
-        c.push(name.into());
-    }
-    n(&mut c, "tau_ext", 7);
-    n(&mut c, "fext_hat", 6);
-    for name in [
-        "active",
-        "status",
-        "flags",
-        "qp_time_ns",
-        "step_time_ns",
-        "rate_limited",
-        "success_rate",
-        "robot_time_ms",
-    ] {
-        c.push(name.into());
-    }
+    c.extend(
+        [
+            "rate_limited",
+            "success_rate",
+            "robot_time_ms",
+            "rho_d_x",
+            "rho_d_y",
+            "rho_d_z",
+        ]
+        .map(String::from),
+    );
     c
 }
 
-/// What the writer saw.
+/// The columns of the robot's `log.csv` for `obstacles` obstacles: `simulate`'s for seven
+/// joints ([`safeteach_sim::log::log_columns`]) without the twin's and the operator's, then
+/// [`robot_columns`].
+pub fn log_columns(obstacles: usize) -> Vec<String> {
+    let mut c: Vec<String> = safeteach_sim::log::log_columns(7, obstacles)
+        .into_iter()
+        .filter(|c| !twin_or_operator(c))
+        .collect();
+    c.extend(robot_columns());
+    c
+}
+
+/// What the ground truth is recomputed with: the controller's model, the obstacles as anchored
+/// at the start with their velocities, and `a_br`.
+#[derive(Clone, Debug)]
+pub struct Truth {
+    /// The controller's model of the arm.
+    pub model: Model<7>,
+    /// The obstacles at t = 0.
+    pub obstacles: Vec<Obstacle>,
+    /// Their velocities (m/s).
+    pub velocities: Vec<Vector3<f64>>,
+    /// `a_br` of (31).
+    pub a_br: f64,
+}
+
+impl Truth {
+    /// The tool state at `(q, q̇)` and time `t`, as `simulate` computes it from its plant
+    /// (`safeteach_sim::truth::tool_states`, the tool as the only body): forward kinematics,
+    /// then the signed distance, the margin and `h` (31) to each obstacle where it is at `t`.
+    pub fn tool_state(&self, data: &mut Data<7>, q: &[f64; 7], qd: &[f64; 7], t: f64) -> ToolState {
+        forward_kinematics_velocity(
+            &self.model,
+            data,
+            &JointVec::<7>::from(*q),
+            &JointVec::<7>::from(*qd),
+        );
+        let rho = data.o_t_ee.translation.vector;
+        let tv = data.tool_velocity;
+        let v = Vector3::new(tv[0], tv[1], tv[2]);
+        let mut st = ToolState {
+            rho,
+            v,
+            distance: [0.0; MAX_OBSTACLES],
+            margin: [0.0; MAX_OBSTACLES],
+            h: [0.0; MAX_OBSTACLES],
+            body: [0; MAX_OBSTACLES],
+            body_margin: [[0.0; MAX_OBSTACLES]; MAX_BODIES],
+        };
+        for (i, o) in self.obstacles.iter().take(MAX_OBSTACLES).enumerate() {
+            let vo = self
+                .velocities
+                .get(i)
+                .copied()
+                .unwrap_or_else(Vector3::zeros);
+            let o = o.translated(&(vo * t));
+            let rel = v - vo;
+            let sd = signed_distance(&o, &rho);
+            st.margin[i] = sd.phi;
+            st.distance[i] = sd.distance;
+            st.body_margin[0][i] = sd.phi;
+            st.h[i] = match &o {
+                Obstacle::Sphere(sp) => barrier_value(sp, self.a_br, &rho, &rel),
+                other => shape_values(other, 0.0, self.a_br, &rho, &rel).0,
+            };
+        }
+        st
+    }
+}
+
+/// What the writer kept: every logged cycle as `simulate`'s [`Sample`] with its recomputed
+/// [`ToolState`], and the robot's own numbers.
 #[derive(Clone, Debug, Default)]
 pub struct WriterStats {
     /// Rows written.
     pub rows: usize,
-    /// The robot's clock at the first and the last row (ms).
+    /// The robot's clock at the first row (ms).
     pub first_ms: Option<u64>,
     /// The robot's clock at the last row (ms).
     pub last_ms: Option<u64>,
-    /// Steps where `limit_rate` changed the command, and their times (s).
+    /// Times (s) of the steps where `limit_rate` changed the command.
     pub rate_limited: Vec<f64>,
     /// Callback wall times (ns), one per row.
     pub callback_ns: Vec<u32>,
-    /// Smallest margin to an obstacle (m) and its time (s).
-    pub min_margin: Option<(f64, f64)>,
-    /// Steps where the constraint changed the command.
-    pub active_steps: usize,
-    /// Intervals (s) in which it did.
-    pub active_intervals: Vec<(f64, f64)>,
-    /// Steps by status name.
-    pub statuses: std::collections::BTreeMap<String, usize>,
-    /// Smallest tank energy (J).
-    pub min_tank: Option<f64>,
     /// Smallest `control_command_success_rate` seen.
     pub min_success_rate: Option<f64>,
+    /// One sample per row: the controller's record (an empty one for the plumbing law), `q`,
+    /// `q̇`, the torque with gravity, the nominal torque, and `F̂_ext` in place of the
+    /// simulator's true wrench (which a robot does not know).
+    pub samples: Vec<Sample>,
+    /// The tool state of each row, from its `(q, q̇)`.
+    pub tools: Vec<ToolState>,
+    /// The reference position `ρ_d` of each row (m).
+    pub reference: Vec<[f64; 3]>,
+    /// Whether the rows have the controller's records (false: the plumbing law).
+    pub controller: bool,
+}
+
+/// Writes one number as `simulate`'s log does: `{}`, or `{:e}` below 1e-5 and from 1e16 in
+/// magnitude.
+fn number<W: Write>(w: &mut W, x: f64) -> std::io::Result<()> {
+    let a = x.abs();
+    if a == 0.0 || !a.is_finite() || (1e-5..1e16).contains(&a) {
+        write!(w, "{x}")
+    } else {
+        write!(w, "{x:e}")
+    }
 }
 
 /// Writes `,x` for each number.
 fn nums<W: Write>(w: &mut W, xs: &[f64]) -> std::io::Result<()> {
     for x in xs {
-        write!(w, ",{x}")?;
+        w.write_all(b",")?;
+        number(w, *x)?;
     }
     Ok(())
 }
 
-fn write_row<W: Write>(w: &mut W, r: &CycleRecord, obstacles: usize) -> std::io::Result<()> {
+fn joints(v: &[f64; 7]) -> Joints {
+    std::array::from_fn(|j| if j < 7 { v[j] } else { 0.0 })
+}
+
+/// The sample of a cycle.
+fn sample(r: &CycleRecord) -> Sample {
+    let record = r.step.unwrap_or_else(|| StepRecord::empty(r.time));
+    Sample {
+        record,
+        timing: StepTiming { qp_ns: r.qp_ns },
+        q: joints(&r.q),
+        qd: joints(&r.dq),
+        tau: joints(&r.tau),
+        tau_nominal: joints(&r.tau_nominal),
+        fext: record.fext_hat,
+        step_ns: r.callback_ns,
+    }
+}
+
+fn write_row<W: Write>(
+    w: &mut W,
+    r: &CycleRecord,
+    tool: &ToolState,
+    obstacles: usize,
+) -> std::io::Result<()> {
     let nan6 = [f64::NAN; 6];
-    write!(w, "{}", r.time)?;
-    for v in [&r.q, &r.dq, &r.tau, &r.tau_command, &r.tau_sent] {
+    number(w, r.time)?;
+    for v in [&r.q, &r.dq, &r.tau, &r.tau_nominal] {
         nums(w, v)?;
     }
-    nums(w, &r.tool_position)?;
+    nums(w, tool.rho.as_slice())?;
+    nums(w, tool.v.as_slice())?;
     match &r.step {
         Some(s) => {
-            nums(w, &s.xid.as_slice()[..3])?;
             for i in 0..obstacles {
+                nums(w, &[tool.distance[i], tool.h[i]])?;
                 if i < s.obstacles {
-                    nums(w, &[s.distance[i], s.h[i], s.b_cbf[i]])?;
+                    nums(w, &[s.b_cbf[i]])?;
                     nums(w, s.a_cbf[i].as_slice())?;
                 } else {
-                    nums(w, &[f64::NAN; 9])?;
+                    nums(w, &[f64::NAN; 7])?;
                 }
             }
             for v in [&s.kd, &s.u, &s.du] {
@@ -133,12 +224,12 @@ fn write_row<W: Write>(w: &mut W, r: &CycleRecord, obstacles: usize) -> std::io:
                     s.p_k,
                     s.p_u,
                     s.p_limits,
+                    s.p_nullspace,
                     s.alpha,
                     s.lyapunov_v,
                     s.lyapunov_h,
                 ],
             )?;
-            nums(w, &r.tau_ext)?;
             nums(w, s.fext_hat.as_slice())?;
             write!(
                 w,
@@ -147,34 +238,33 @@ fn write_row<W: Write>(w: &mut W, r: &CycleRecord, obstacles: usize) -> std::io:
                 s.status.as_str(),
                 s.flags
             )?;
-            write!(w, ",{}", r.qp_ns)?;
         }
         None => {
-            nums(w, &[f64::NAN; 3])?;
-            for _ in 0..obstacles {
-                nums(w, &[f64::NAN; 9])?;
+            for i in 0..obstacles {
+                nums(w, &[tool.distance[i], tool.h[i]])?;
+                nums(w, &[f64::NAN; 7])?;
             }
             for _ in 0..5 {
                 nums(w, &nan6)?;
             }
-            nums(w, &[f64::NAN; 9])?;
-            nums(w, &r.tau_ext)?;
+            nums(w, &[f64::NAN; 10])?;
             nums(w, &nan6)?;
-            write!(w, ",0,joint_damping,,0")?;
+            write!(w, ",0,joint_damping,")?;
         }
     }
-    writeln!(
-        w,
-        ",{},{},{},{}",
-        r.callback_ns,
-        u8::from(r.rate_limited),
-        r.success_rate,
-        r.robot_time_ms
-    )
+    write!(w, ",{},{}", r.qp_ns, r.callback_ns)?;
+    for v in [&r.tau_command, &r.tau_sent, &r.tau_ext] {
+        nums(w, v)?;
+    }
+    write!(w, ",{}", u8::from(r.rate_limited))?;
+    nums(w, &[r.success_rate])?;
+    write!(w, ",{}", r.robot_time_ms)?;
+    nums(w, &r.reference_position)?;
+    writeln!(w)
 }
 
 impl WriterStats {
-    fn add(&mut self, r: &CycleRecord) {
+    fn add(&mut self, r: &CycleRecord, tool: ToolState) {
         self.rows += 1;
         self.first_ms.get_or_insert(r.robot_time_ms);
         self.last_ms = Some(r.robot_time_ms);
@@ -186,26 +276,10 @@ impl WriterStats {
             self.min_success_rate
                 .map_or(r.success_rate, |m| m.min(r.success_rate)),
         );
-        let Some(s) = &r.step else {
-            *self.statuses.entry("joint_damping".into()).or_default() += 1;
-            return;
-        };
-        *self.statuses.entry(s.status.as_str().into()).or_default() += 1;
-        let m = s.min_margin();
-        if m.is_finite() && self.min_margin.is_none_or(|(best, _)| m < best) {
-            self.min_margin = Some((m, r.time));
-        }
-        self.min_tank = Some(
-            self.min_tank
-                .map_or(s.tank_energy, |t| t.min(s.tank_energy)),
-        );
-        if s.active() {
-            self.active_steps += 1;
-            match self.active_intervals.last_mut() {
-                Some((_, end)) if r.time - *end < 1.5e-3 => *end = r.time,
-                _ => self.active_intervals.push((r.time, r.time)),
-            }
-        }
+        self.controller |= r.step.is_some();
+        self.samples.push(sample(r));
+        self.tools.push(tool);
+        self.reference.push(r.reference_position);
     }
 }
 
@@ -217,6 +291,8 @@ pub struct Writer {
     pub record: Option<PathBuf>,
     /// Obstacles in the log's columns.
     pub obstacles: usize,
+    /// What `rho`, `v`, `dist` and `h` are recomputed with.
+    pub truth: Truth,
 }
 
 impl Writer {
@@ -237,7 +313,9 @@ impl Writer {
         let obstacles = self.obstacles.min(MAX_OBSTACLES);
         let log_path = self.log.clone();
         let record_path = self.record.clone();
+        let truth = self.truth;
         Ok(std::thread::spawn(move || {
+            let mut data = Data::new(&truth.model);
             let log_err = io_error(&log_path);
             writeln!(log, "{}", log_columns(obstacles).join(",")).map_err(&log_err)?;
             if let (Some(w), Some(p)) = (record.as_mut(), &record_path) {
@@ -248,7 +326,8 @@ impl Writer {
                 let mut drained = false;
                 while let Ok(r) = ring.pop() {
                     drained = true;
-                    write_row(&mut log, &r, obstacles).map_err(&log_err)?;
+                    let tool = truth.tool_state(&mut data, &r.q, &r.dq, r.time);
+                    write_row(&mut log, &r, &tool, obstacles).map_err(&log_err)?;
                     if let (Some(w), Some(p)) = (record.as_mut(), &record_path) {
                         replay::write_row(
                             w,
@@ -259,7 +338,7 @@ impl Writer {
                         )
                         .map_err(io_error(p))?;
                     }
-                    stats.add(&r);
+                    stats.add(&r, tool);
                 }
                 if ring.is_abandoned() && ring.is_empty() {
                     break;
@@ -304,4 +383,35 @@ pub fn read_logged_q(log: &Path) -> Result<Vec<[f64; 7]>, String> {
                 .map_err(|_| format!("{}: line {}: fewer than 7 joints", log.display(), k + 2))
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{log_columns, robot_columns};
+
+    /// The robot's columns are `simulate`'s for seven joints, in their order, less the twin's
+    /// and the operator's, then the robot's; several obstacles get `simulate`'s suffixes.
+    #[test]
+    fn columns_are_simulates_without_the_twin() {
+        for m in [0, 1, 3] {
+            let sim = safeteach_sim::log::log_columns(7, m);
+            let ours = log_columns(m);
+            let absent: Vec<&String> = sim.iter().filter(|c| !ours.contains(c)).collect();
+            let mut want: Vec<String> = (1..=7).map(|j| format!("tau_un{j}")).collect();
+            want.extend(["rho_un_x", "rho_un_y", "rho_un_z"].map(String::from));
+            want.extend((1..=6).map(|j| format!("fext{j}")));
+            let mut absent: Vec<String> = absent.into_iter().cloned().collect();
+            absent.sort();
+            want.sort();
+            assert_eq!(absent, want, "{m} obstacles");
+            let kept: Vec<&String> = sim.iter().filter(|c| ours.contains(c)).collect();
+            assert_eq!(
+                ours[..kept.len()].iter().collect::<Vec<_>>(),
+                kept,
+                "{m} obstacles: order"
+            );
+            assert_eq!(ours[kept.len()..], robot_columns()[..]);
+            assert!(ours.contains(&"fext_hat1".to_string()) && ours.contains(&"p_ns".to_string()));
+        }
+    }
 }

@@ -80,17 +80,29 @@ fn plumbing_loop_logs_every_cycle() {
     })
     .unwrap();
     assert!(s.error.is_none(), "{:?}", s.error);
-    assert_eq!(s.summary.stop, StopReason::Duration);
+    assert_eq!(s.summary.robot.stop, StopReason::Duration);
     assert_eq!(sim.reflex_lines(), Vec::<String>::new());
     // At least 2 s of robot time (the callback ends at t ≥ 2 s).
-    assert!(s.summary.duration_s >= 2.0, "{}", s.summary.duration_s);
-    assert!(s.summary.logged_share >= 0.99, "{:?}", s.summary);
-    assert_eq!(s.summary.dropped, 0);
+    assert!(
+        s.summary.robot.duration_s >= 2.0,
+        "{}",
+        s.summary.robot.duration_s
+    );
+    assert!(
+        s.summary.robot.logged_share >= 0.99,
+        "{:?}",
+        s.summary.robot
+    );
+    assert_eq!(s.summary.robot.dropped, 0);
     let (header, rows) = log_rows(&out);
-    assert_eq!(rows.len() as u64, s.summary.logged);
+    assert_eq!(rows.len() as u64, s.summary.robot.logged);
     assert!(rows.iter().all(|&c| c == header));
     // The model check ran against the model franka-sim serves (its hand-less FR3 URDF).
-    let mc = s.summary.model_check.expect("franka-sim serves a model");
+    let mc = s
+        .summary
+        .robot
+        .model_check
+        .expect("franka-sim serves a model");
     assert!(mc.agrees, "{mc:?} {said:?}");
     assert!(out.join("summary.json").exists() && out.join("report.html").exists());
 }
@@ -112,8 +124,8 @@ fn ctrl_c_stops_cleanly() {
     let s = run(&sc, &Motion::Scenario, &opts, &mut |_| {}).unwrap();
     raiser.join().unwrap();
     assert!(s.error.is_none(), "{:?}", s.error);
-    assert_eq!(s.summary.stop, StopReason::CtrlC);
-    assert!(s.summary.duration_s < 29.0);
+    assert_eq!(s.summary.robot.stop, StopReason::CtrlC);
+    assert!(s.summary.robot.duration_s < 29.0);
     assert_eq!(sim.reflex_lines(), Vec::<String>::new());
     // The robot takes the next motion.
     let again = out_dir("ctrlc-again");
@@ -149,12 +161,12 @@ fn server_killed_mid_run_gives_a_clear_error_and_a_complete_log() {
             .contains("the connection failed during torque loop"),
         "{e}"
     );
-    assert_eq!(s.summary.stop, StopReason::Error);
-    assert_eq!(s.summary.exit_status, exit::CONNECTION);
+    assert_eq!(s.summary.robot.stop, StopReason::Error);
+    assert_eq!(s.summary.robot.exit_status, exit::CONNECTION);
     let (header, rows) = log_rows(&out);
     // The loop ran (franka-sim may run below real time: fewer than 2000 cycles in 2 s).
     assert!(rows.len() >= 100, "{}", rows.len());
-    assert_eq!(rows.len() as u64, s.summary.logged);
+    assert_eq!(rows.len() as u64, s.summary.robot.logged);
     assert!(rows.iter().all(|&c| c == header), "a truncated row");
 }
 

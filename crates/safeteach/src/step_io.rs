@@ -155,8 +155,10 @@ pub struct StepRecord {
 }
 
 impl StepRecord {
-    /// A record with nothing computed yet (what a step fills stage by stage).
-    pub(crate) fn empty(time: f64) -> Self {
+    /// A record with nothing computed yet (what a step fills stage by stage; also the record
+    /// of a cycle that ran no controller step, such as the robot's plumbing law).
+    #[doc(hidden)]
+    pub fn empty(time: f64) -> Self {
         let z = Vec6::zeros();
         Self {
             time,
