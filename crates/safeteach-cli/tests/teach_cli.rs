@@ -335,8 +335,10 @@ fn outputs_as_simulate(out: &Path, sc: &TeachScenario, qs: &[[f64; 7]]) {
     }
     assert!(html.matches("data:image/png;base64,").count() >= 4);
     assert!(html.contains("id=\"verdict-safe\"") && html.contains("id=\"robot\""));
+    // Figs. 2, 4 and 5 say what they show on the robot (the reference path for ρ_un).
+    assert_eq!(html.matches("class=\"robot-note\"").count(), 3);
     assert!(
-        html.contains("reference path"),
+        html.contains("is the reference path"),
         "Fig. 2's ρ_un is not explained"
     );
 

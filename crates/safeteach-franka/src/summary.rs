@@ -344,6 +344,25 @@ pub fn figure_data(
     }
 }
 
+/// The end of the simulator's caption of Figs. 2, 4 and 5, and what the figure shows on the
+/// robot instead of the twin's and the simulated operator's data.
+const CAPTION_NOTES: [(&str, &str); 3] = [
+    (
+        "the black ring marks the closest approach.",
+        "On the robot no unguided twin runs: the dashed path labelled ρ<sub>un</sub> is the \
+         reference path ρ<sub>d</sub>.",
+    ),
+    (
+        "outside these intervals K′ = K.",
+        "On the robot the force is the estimate F̂<sub>ext</sub> from τ̂<sub>ext</sub> (the true \
+         one is not known).",
+    ),
+    (
+        "for each joint j, throughout the experiment.",
+        "On the robot τ<sub>un</sub> is the nominal impedance’s torque at the measured state.",
+    ),
+];
+
 impl TeachSummary {
     /// From the writer's statistics and the session's facts.
     pub fn new(stats: &WriterStats, f: &SessionFacts<'_>) -> Self {
@@ -445,10 +464,14 @@ impl TeachSummary {
             figures,
             &safeteach_sim::report::utc_now(),
         )?;
-        let page = page
+        let mut page = page
             .replacen("safeteach simulation report", "safeteach robot report", 1)
             .replacen("<h1>Simulation report: ", "<h1>Robot report: ", 1)
             .replacen(" s simulated.", " s on the robot.", 1);
+        // What the figures show on the robot, at the end of the captions of Figs. 2, 4 and 5.
+        for (end, note) in CAPTION_NOTES {
+            page = page.replacen(end, &format!("{end} <i class=\"robot-note\">{note}</i>"), 1);
+        }
         Ok(page.replacen(
             "<h2>What was run</h2>",
             &(self.robot_section(no_figures) + "<h2>What was run</h2>"),
