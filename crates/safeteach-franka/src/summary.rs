@@ -12,11 +12,10 @@ use franka::FciVersion;
 use safeteach::{Obstacle, Settings, StepFlag, StepFlags, StepStatus, MAX_OBSTACLES};
 use safeteach_sim::figures::{write_figures, FigureData};
 use safeteach_sim::summary::{
-    active_intervals, passivity, BodyClearance, Interval, MinMargin, ObstacleSummary,
-    Percentiles as SimPercentiles, ScenarioInfo, Shape, StiffnessRange, Summary, TwinSummary,
-    Verdict,
+    active_intervals, obstacle_summaries, passivity, Interval, MinMargin,
+    Percentiles as SimPercentiles, ScenarioInfo, StiffnessRange, Summary, TwinSummary, Verdict,
 };
-use safeteach_sim::truth::{Approach, RunTruth};
+use safeteach_sim::truth::RunTruth;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 /// Why the motion ended.
@@ -128,14 +127,6 @@ fn finite(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
 
-fn min_margin(a: Option<Approach>) -> MinMargin {
-    MinMargin {
-        min_margin_m: a.and_then(|a| finite(a.margin_m)),
-        min_margin_time_s: a.and_then(|a| finite(a.time_s)),
-        min_margin_body: None,
-    }
-}
-
 /// What [`TeachSummary::new`] is made of besides the writer's statistics.
 pub struct SessionFacts<'a> {
     /// The scenario.
@@ -210,29 +201,7 @@ pub fn run_summary(stats: &WriterStats, f: &SessionFacts<'_>) -> Summary {
         };
         *statuses_seen.entry(name).or_default() += 1;
     }
-    let obstacles = f
-        .obstacles
-        .iter()
-        .enumerate()
-        .map(|(i, o)| {
-            let (center_m, safety_distance_m) = match o {
-                Obstacle::Sphere(sp) => (sp.center, sp.safety_distance),
-                Obstacle::Capsule(c) => {
-                    (std::array::from_fn(|k| 0.5 * (c.a[k] + c.b[k])), c.radius)
-                }
-                Obstacle::Cuboid(b) => (b.center, 0.0),
-                Obstacle::Plane(p) => (p.point, 0.0),
-            };
-            ObstacleSummary {
-                shape: Shape::of(o),
-                center_m,
-                safety_distance_m,
-                geometry: Some(*o),
-                closest: min_margin(truth.closest_per_obstacle.get(i).copied()),
-                per_body: Vec::<BodyClearance>::new(),
-            }
-        })
-        .collect();
+    let obstacles = obstacle_summaries(f.obstacles, &truth);
     let file = &f.scenario.file;
     Summary {
         name: file.name.clone(),
@@ -249,7 +218,7 @@ pub fn run_summary(stats: &WriterStats, f: &SessionFacts<'_>) -> Summary {
         obstacles,
         min_h: truth.min_h.and_then(|b| finite(b.h)),
         min_h_time_s: truth.min_h.and_then(|b| finite(b.time_s)),
-        closest: min_margin(truth.closest),
+        closest: MinMargin::of(truth.closest, &bodies),
         active_intervals: active_intervals(s, dt)
             .into_iter()
             .map(|[a, b]| Interval(a, b))

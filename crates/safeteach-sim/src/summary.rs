@@ -90,7 +90,7 @@ pub struct MinMargin {
 
 impl MinMargin {
     /// The margin of `a`, naming its body when the run has more than the tool.
-    fn of(a: Option<Approach>, bodies: &[String]) -> Self {
+    pub fn of(a: Option<Approach>, bodies: &[String]) -> Self {
         MinMargin {
             min_margin_m: a.and_then(|a| finite(a.margin_m)),
             min_margin_time_s: a.and_then(|a| finite(a.time_s)),
@@ -378,6 +378,48 @@ pub fn passivity(s: &[Sample], delta: f64) -> Verdict {
     }
 }
 
+/// Each obstacle with the run's closest approach to it and, when the arm has protected spheres,
+/// every body's (`truth` from [`RunTruth::from_tools`] with the run's bodies).
+pub fn obstacle_summaries(obstacles: &[Obstacle], truth: &RunTruth) -> Vec<ObstacleSummary> {
+    obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let (center_m, safety_distance_m) = match o {
+                Obstacle::Sphere(sp) => (sp.center, sp.safety_distance),
+                Obstacle::Capsule(c) => {
+                    (std::array::from_fn(|k| 0.5 * (c.a[k] + c.b[k])), c.radius)
+                }
+                Obstacle::Cuboid(b) => (b.center, 0.0),
+                Obstacle::Plane(p) => (p.point, 0.0),
+            };
+            ObstacleSummary {
+                shape: Shape::of(o),
+                center_m,
+                safety_distance_m,
+                geometry: Some(*o),
+                closest: MinMargin::of(truth.closest_per_obstacle.get(i).copied(), &truth.bodies),
+                per_body: if truth.bodies.len() > 1 {
+                    truth
+                        .closest_per_pair
+                        .iter()
+                        .filter(|a| a.obstacle == i)
+                        .map(|a| BodyClearance {
+                            body: truth.bodies[a.body].clone(),
+                            closest: MinMargin {
+                                min_margin_body: None,
+                                ..MinMargin::of(Some(*a), &truth.bodies)
+                            },
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                },
+            }
+        })
+        .collect()
+}
+
 /// The summary of a simulation, with the verdicts:
 /// - `safe`: [`crate::truth::RunTruth::safety`] of the guided run (no step with
 ///   `‖Δρ‖ < D_s − 1 mm`, every distance and command finite, no fault, the plant integrated to the
@@ -440,44 +482,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
             .or_default() += 1;
     }
     let safety = truth.safety();
-    let obstacles = sim
-        .obstacles
-        .iter()
-        .enumerate()
-        .map(|(i, o)| {
-            let (center_m, safety_distance_m) = match o {
-                Obstacle::Sphere(sp) => (sp.center, sp.safety_distance),
-                Obstacle::Capsule(c) => {
-                    (std::array::from_fn(|k| 0.5 * (c.a[k] + c.b[k])), c.radius)
-                }
-                Obstacle::Cuboid(b) => (b.center, 0.0),
-                Obstacle::Plane(p) => (p.point, 0.0),
-            };
-            ObstacleSummary {
-                shape: Shape::of(o),
-                center_m,
-                safety_distance_m,
-                geometry: Some(*o),
-                closest: MinMargin::of(truth.closest_per_obstacle.get(i).copied(), &truth.bodies),
-                per_body: if truth.bodies.len() > 1 {
-                    truth
-                        .closest_per_pair
-                        .iter()
-                        .filter(|a| a.obstacle == i)
-                        .map(|a| BodyClearance {
-                            body: truth.bodies[a.body].clone(),
-                            closest: MinMargin {
-                                min_margin_body: None,
-                                ..MinMargin::of(Some(*a), &truth.bodies)
-                            },
-                        })
-                        .collect()
-                } else {
-                    Vec::new()
-                },
-            }
-        })
-        .collect();
+    let obstacles = obstacle_summaries(&sim.obstacles, &truth);
     Summary {
         name: scenario.file.name.clone(),
         scenario: ScenarioInfo {
