@@ -10,6 +10,11 @@ use nalgebra::SVector;
 /// "No index" marker.
 const NONE: usize = usize::MAX;
 
+/// Rows from which the scans work on a column copy of the rows
+/// ([`Core::load_columns`]). Measured with `examples/dump_qp`: on stage B's 44 rows the copy
+/// pays; on stage A's 4 rows it made the solve slower (182 → 234–352 ns).
+const COLUMNS_FROM: usize = 12;
+
 /// Outcome of adding one violated row.
 enum Add {
     Added,
@@ -76,6 +81,13 @@ pub(super) struct Core<const NV: usize, const MAX: usize> {
     pub(super) saved_valid: bool,
     /// Farkas certificate, by row (valid after an infeasible solve).
     pub(super) cert: [f64; MAX],
+    /// The rows by column (`cols[j][i]` = `rows[i][j]`), copied once per [`run`](Self::run)
+    /// so that the scans compute `A u` across rows in vector lanes: the scans are most of a
+    /// solve's time on the limits' 44 rows, and a row-wise 7-term dot product does not
+    /// vectorise.
+    cols: [[f64; MAX]; NV],
+    /// Whether [`cols`](Self::cols) holds this solve's rows.
+    cols_loaded: bool,
     pub(super) iters: usize,
     pub(super) max_iter: usize,
 }
@@ -103,6 +115,8 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
             saved: [[0.0; NV]; NV],
             saved_valid: false,
             cert: [0.0; MAX],
+            cols: [[0.0; MAX]; NV],
+            cols_loaded: false,
             iters: 0,
             max_iter: 1,
         }
@@ -158,13 +172,28 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
         let mut best_n2 = 1.0;
         let mut smax = 0.0f64;
         let mut finite = true;
-        for (i, (r, &bi)) in rows.iter().zip(b).enumerate() {
-            let si = dot(arr(r), &u) - bi;
-            self.s[i] = si;
+        let m = rows.len().min(MAX);
+        self.columns_times_u(m, rows, b);
+        // `max(0, maxᵢ sᵢ)` (a NaN is ignored here and caught by the validation) in four
+        // independent lanes: one running maximum would be a chain of dependent `max`es.
+        let mut lanes = [0.0f64; 4];
+        let chunks = self.s[..m].chunks_exact(4);
+        for x in chunks.remainder() {
+            smax = if *x > smax { *x } else { smax };
+        }
+        for c in chunks {
+            for (l, x) in lanes.iter_mut().zip(c) {
+                *l = if *x > *l { *x } else { *l };
+            }
+        }
+        for l in lanes {
+            smax = if l > smax { l } else { smax };
+        }
+        for (i, &bi) in b.iter().enumerate().take(m) {
+            let si = self.s[i];
             if VALIDATE {
                 finite &= si.is_finite();
             }
-            smax = if si > smax { si } else { smax };
             // Cheap necessary condition first (`&`, not `&&`: one well-predicted branch on
             // the combined condition; the sign of `e` alone is noise on active rows); then
             // s − FEAS_TOL|b| > c‖a‖ without a sqrt.
@@ -190,6 +219,53 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
             return First::Unsafe;
         }
         First::Ok((best != NONE).then_some(best))
+    }
+
+    /// Copies `rows` into [`cols`](Self::cols) when there are enough of them for the copy to
+    /// pay ([`COLUMNS_FROM`]).
+    fn load_columns(&mut self, rows: &[SVector<f64, NV>]) {
+        self.cols_loaded = rows.len() >= COLUMNS_FROM;
+        if !self.cols_loaded {
+            return;
+        }
+        for (i, r) in rows.iter().enumerate().take(MAX) {
+            for (col, x) in self.cols.iter_mut().zip(r.iter()) {
+                col[i] = *x;
+            }
+        }
+    }
+
+    /// `s = A u − b` on the first `m` rows: from [`cols`](Self::cols) if they were loaded
+    /// (in vector lanes across rows), else row by row. Both follow [`dot`]'s order of
+    /// operations per row (two partial sums, over the even and the odd columns), so that
+    /// each `sᵢ` is the row-wise product's bit for bit.
+    #[inline(always)]
+    fn columns_times_u(&mut self, m: usize, rows: &[SVector<f64, NV>], b: &[f64]) {
+        let u = self.u;
+        let b = &b[..m];
+        if !self.cols_loaded {
+            for ((si, r), bi) in self.s.iter_mut().zip(rows).zip(b) {
+                *si = dot(arr(r), &u) - bi;
+            }
+            return;
+        }
+        let s = &mut self.s[..m];
+        let cols: [&[f64]; NV] = std::array::from_fn(|j| &self.cols[j][..m]);
+        // Row by row with the columns unrolled: the compiler puts neighbouring rows in
+        // vector lanes, and each row's partial sums stay in registers.
+        for (i, (si, bi)) in s.iter_mut().zip(b).enumerate() {
+            let (mut e, mut o) = (0.0, 0.0);
+            let mut j = 0;
+            while j + 1 < NV {
+                e += cols[j][i] * u[j];
+                o += cols[j + 1][i] * u[j + 1];
+                j += 2;
+            }
+            if j < NV {
+                e += cols[j][i] * u[j];
+            }
+            *si = (e + o) - bi;
+        }
     }
 
     /// `s = A u − b` only.
@@ -465,6 +541,7 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
         self.is_act = [false; MAX];
         self.skip = [false; MAX];
         self.n2ok = [false; MAX];
+        self.load_columns(rows);
         let reused = warm.is_some() && self.reuse(rows, b, k);
         if !reused {
             self.reset(k);
@@ -770,4 +847,53 @@ fn identity<const N: usize>() -> [[f64; N]; N] {
         col[i] = 1.0;
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{dot, Core, COLUMNS_FROM};
+    use crate::qp::arr;
+    use nalgebra::SVector;
+
+    /// A small deterministic generator (xorshift64*), so that the test needs no dependency.
+    fn next(state: &mut u64) -> f64 {
+        *state ^= *state >> 12;
+        *state ^= *state << 25;
+        *state ^= *state >> 27;
+        let x = state.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+
+    /// The column-wise `A u − b` of the scans equals the row-wise dot product bit for bit,
+    /// below and above [`COLUMNS_FROM`], for 7 and 6 variables, with entries spread over
+    /// twelve decades (where a different order of the additions would round differently).
+    #[test]
+    fn columns_give_the_row_products_bit_for_bit() {
+        fn case<const NV: usize>(state: &mut u64) {
+            for m in [2, COLUMNS_FROM - 1, COLUMNS_FROM, 44, 60] {
+                let mut core = Core::<NV, 60>::new();
+                let rows: Vec<SVector<f64, NV>> = (0..m)
+                    .map(|_| SVector::from_fn(|_, _| next(state) * 10f64.powf(6.0 * next(state))))
+                    .collect();
+                let b: Vec<f64> = (0..m).map(|_| next(state)).collect();
+                core.u = std::array::from_fn(|_| next(state) * 10f64.powf(6.0 * next(state)));
+                core.load_columns(&rows);
+                assert_eq!(core.cols_loaded, m >= COLUMNS_FROM);
+                core.columns_times_u(m, &rows, &b);
+                for i in 0..m {
+                    let want = dot(arr(&rows[i]), &core.u) - b[i];
+                    assert_eq!(
+                        core.s[i].to_bits(),
+                        want.to_bits(),
+                        "NV {NV}, m {m}, row {i}"
+                    );
+                }
+            }
+        }
+        let mut state = 0x9E37_79B9_7F4A_7C15;
+        for _ in 0..50 {
+            case::<7>(&mut state);
+            case::<6>(&mut state);
+        }
+    }
 }
