@@ -19,8 +19,11 @@ const COLUMNS_FROM: usize = 12;
 enum Add {
     Added,
     /// The row is linearly dependent on the active rows and satisfied on their affine set:
-    /// its measured violation was rounding noise of `u`.
-    Skipped,
+    /// its measured violation was rounding noise of `u`. `moved`: partial steps before that
+    /// moved `u` along a step (it needs [`Core::refine`] before it is accepted).
+    Skipped {
+        moved: bool,
+    },
     Infeasible,
     MaxIterations,
 }
@@ -555,7 +558,7 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
             First::Unsafe => return Run::Unsafe,
             First::ZeroRow(i) => return Run::ZeroRow(i),
         };
-        // `u` and `λ` were last updated along a step rather than recomputed by `refine`.
+        // `u` was last moved along a (partial) step rather than recomputed by `refine`.
         let mut stepped = false;
         let status = loop {
             let Some(p) = next else {
@@ -577,9 +580,9 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
             match self.add(rows, b, k, p) {
                 Add::Added => {
                     self.skip = [false; MAX];
-                    stepped = true;
+                    stepped = false;
                 }
-                Add::Skipped => {}
+                Add::Skipped { moved } => stepped |= moved,
                 Add::Infeasible => break QpStatus::Infeasible,
                 Add::MaxIterations => break QpStatus::MaxIterations,
             }
@@ -677,6 +680,7 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
         let dep2 = DEP_TOL * DEP_TOL * n2p;
         let rthr2 = RTOL * RTOL * n2p;
         let mut lam_p = 0.0;
+        let mut moved = false;
         loop {
             if self.iters >= self.max_iter {
                 return Add::MaxIterations;
@@ -716,7 +720,7 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
                 // ill-conditioned vertices), and skip p if it is only noise.
                 if self.implied(rows, b, k, p, &r) {
                     self.skip[p] = true;
-                    return Add::Skipped;
+                    return Add::Skipped { moved };
                 }
                 // Otherwise a pure dual step, or a Farkas certificate if no multiplier
                 // decreases.
@@ -741,26 +745,21 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
                     }
                 }
                 self.u = u;
+                moved = true;
                 self.dual_step(t1, &r, l);
                 lam_p += t1;
                 self.drop(l);
                 continue;
             }
-            // Full step: p becomes active. u and λ are updated along the step here (as in
-            // Goldfarb–Idnani) and recomputed from the factorisation (`refine`) before the
-            // result is accepted.
-            let mut u = self.u;
-            for (c, (col, dc)) in self.jm.iter().zip(&d).enumerate() {
-                let f = if c < q { 0.0 } else { t2 * dc };
-                for (ui, x) in u.iter_mut().zip(col) {
-                    *ui -= f * x;
-                }
-            }
-            self.u = u;
-            for (li, ri) in self.lam[..q].iter_mut().zip(&r) {
-                *li = (*li - t2 * ri).max(0.0);
-            }
+            // Full step: p becomes active, and u and λ are recomputed from the factorisation
+            // (`refine`) rather than updated along the step as in Goldfarb–Idnani: u is then
+            // the exact minimiser on the active rows' affine set, and the scan after the last
+            // full step is the final one (an update along the step needed a refinement and a
+            // second scan before it could be accepted: with ~3 steps on the limits' 44 rows,
+            // one scan more per solve than a refinement per step costs).
             self.push(p, &d, &r, z2, lam_p + t2, dot(ap, k) - b[p]);
+            self.refine(k);
+            self.clamp_lambda();
             return Add::Added;
         }
     }
