@@ -173,25 +173,9 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
         let mut best = NONE;
         let mut best_s2 = 0.0;
         let mut best_n2 = 1.0;
-        let mut smax = 0.0f64;
         let mut finite = true;
         let m = rows.len().min(MAX);
-        self.columns_times_u(m, rows, b);
-        // `max(0, maxᵢ sᵢ)` (a NaN is ignored here and caught by the validation) in four
-        // independent lanes: one running maximum would be a chain of dependent `max`es.
-        let mut lanes = [0.0f64; 4];
-        let chunks = self.s[..m].chunks_exact(4);
-        for x in chunks.remainder() {
-            smax = if *x > smax { *x } else { smax };
-        }
-        for c in chunks {
-            for (l, x) in lanes.iter_mut().zip(c) {
-                *l = if *x > *l { *x } else { *l };
-            }
-        }
-        for l in lanes {
-            smax = if l > smax { l } else { smax };
-        }
+        let smax = self.slacks(m, rows, b);
         for (i, &bi) in b.iter().enumerate().take(m) {
             let si = self.s[i];
             if VALIDATE {
@@ -271,15 +255,32 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
         }
     }
 
-    /// `s = A u − b` only.
+    /// `s = A u − b` only (and `smax`).
     pub(super) fn compute_s(&mut self, rows: &[SVector<f64, NV>], b: &[f64]) {
-        let u = self.u;
+        self.smax = self.slacks(rows.len().min(MAX), rows, b);
+    }
+
+    /// `s = A u − b` on the first `m` rows; returns `max(0, maxᵢ sᵢ)` (a NaN is ignored here
+    /// and caught by the validation), taken in four independent lanes: one running maximum
+    /// would be a chain of dependent `max`es.
+    #[inline(always)]
+    fn slacks(&mut self, m: usize, rows: &[SVector<f64, NV>], b: &[f64]) -> f64 {
+        self.columns_times_u(m, rows, b);
         let mut smax = 0.0f64;
-        for ((si, r), bi) in self.s.iter_mut().zip(rows).zip(b) {
-            *si = dot(arr(r), &u) - bi;
-            smax = smax.max(*si);
+        let mut lanes = [0.0f64; 4];
+        let chunks = self.s[..m].chunks_exact(4);
+        for x in chunks.remainder() {
+            smax = if *x > smax { *x } else { smax };
         }
-        self.smax = smax;
+        for c in chunks {
+            for (l, x) in lanes.iter_mut().zip(c) {
+                *l = if *x > *l { *x } else { *l };
+            }
+        }
+        for l in lanes {
+            smax = if l > smax { l } else { smax };
+        }
+        smax
     }
 
     /// `Jᵀx`.
@@ -500,6 +501,7 @@ impl<const NV: usize, const MAX: usize> Core<NV, MAX> {
         k: &[f64; NV],
     ) -> Run {
         self.saved_valid = false;
+        self.cols_loaded = false;
         let a = arr(&rows[0]);
         let n2 = dot(a, a);
         self.n2[0] = n2;
