@@ -1062,12 +1062,12 @@ impl<const N: usize> Controller<N> {
                 } else if exact {
                     // a Δu = −Δρᵀ Δv̇ = −Δρᵀ J_lin L⁻ᵀ y = −(L⁻¹ J_linᵀ Δρ) · y.
                     let dr = self.obstacle_dr[i - nh];
-                    let mut w = match self.row_point[i - nh] {
+                    // (L⁻¹ is at hand: a product instead of one substitution per row.)
+                    let w = match self.row_point[i - nh] {
                         0 => self.data.jacobian.fixed_rows::<3>(0).tr_mul(&dr),
                         k => self.protected_jlin[k - 1].tr_mul(&dr),
                     };
-                    forward_substitute(&l, &mut w);
-                    -w
+                    -(linv * w)
                 } else {
                     // a Δu with Δu = J⁻ᵀ Δτ = J⁻ᵀ L y: (Lᵀ J⁻¹ aᵀ) · y.
                     l.tr_mul(&(self.data.jacobian_inverse * a))
