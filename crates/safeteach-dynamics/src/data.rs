@@ -44,6 +44,9 @@ pub struct Data<const N: usize> {
     pub mass_chol: JointMat<N>,
     /// Whether `mass_chol` holds a valid factor.
     pub mass_chol_ok: bool,
+    /// `L⁻¹` (lower triangular), valid where `mass_chol_ok` — `cholesky_factor`. With it the
+    /// solves with `M` are products (`M⁻¹B = L⁻ᵀ(L⁻¹B)`): no divisions, and in vector lanes.
+    pub mass_chol_inv: JointMat<N>,
     /// Coriolis matrix `C(q, q̇)` with `Ṁ = C + Cᵀ` (N m s) — `coriolis_matrix`.
     pub coriolis: JointMat<N>,
     /// `C(q, q̇) q̇` (Nm) — `coriolis_qd`.
@@ -114,6 +117,7 @@ impl<const N: usize> Data<N> {
             mass: JointMat::zeros(),
             mass_chol: JointMat::zeros(),
             mass_chol_ok: false,
+            mass_chol_inv: JointMat::zeros(),
             coriolis: JointMat::zeros(),
             coriolis_qd: JointVec::zeros(),
             gravity: JointVec::zeros(),

@@ -72,6 +72,24 @@ fn check_all<const N: usize>(m: &Model<N>, u: &[f64]) {
     compute_all_terms(m, &mut d, &q, &qd);
     let qdd_chol = cholesky_solve(&d, &(tau - d.nle));
     assert!(rel((qdd - qdd_chol).amax(), qdd.amax()) < 1e-9);
+    // The inverse factor: L L⁻¹ = I and M (L⁻ᵀ L⁻¹) = I. Substitution is backward stable, so
+    // the residual is at most a few n ε ‖L‖ ‖L⁻¹‖ (resp. n ε κ(M)); 100 n ε leaves a margin.
+    let eps = f64::EPSILON * 100.0 * N as f64;
+    let (l, li) = (d.mass_chol, d.mass_chol_inv);
+    let id = JointMat::<N>::identity();
+    assert!(
+        (l * li - id).amax() < eps * l.amax() * li.amax(),
+        "L L⁻¹ ≠ I"
+    );
+    assert!(
+        (0..N).all(|i| (i + 1..N).all(|j| li[(i, j)] == 0.0)),
+        "L⁻¹ is not lower triangular"
+    );
+    let minv = mass_inverse_times(&d, &id);
+    assert!(
+        (mass * minv - id).amax() < eps * mass.amax() * minv.amax(),
+        "M M⁻¹ ≠ I"
+    );
 
     // Ṁ = C + Cᵀ, Ṁ by a central difference along q̇. Step 1e-6 s: truncation error
     // O(h² ‖∂³M‖ ‖q̇‖³) ≈ 1e-12, round-off ε ‖M‖ / h ≈ 1e-10; tolerance 1e-7 covers both.

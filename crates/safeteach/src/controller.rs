@@ -43,7 +43,7 @@ use crate::tank::{correction_power, dissipated_power, stiffness_power, Tank, Tan
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::{ControllerError, MAX_JOINTS};
 use nalgebra::{SMatrix, UnitQuaternion, Vector3};
-use safeteach_dynamics::algorithm::cholesky::{back_substitute, forward_substitute};
+use safeteach_dynamics::algorithm::cholesky::mass_inverse_times;
 use safeteach_dynamics::algorithm::operational_space::ILL_CONDITIONED;
 use safeteach_dynamics::{
     compute_all_terms, compute_control_terms, damped_inverse, forward_kinematics,
@@ -841,14 +841,12 @@ impl<const N: usize> Controller<N> {
             // With `P = M⁻¹ J_p,linᵀ` (three solves with the Cholesky factor, M symmetric):
             // W_p = Pᵀ Jᵀ and J_p,lin M⁻¹ r = Pᵀ r; P is also the row's sensitivity to a
             // joint-torque error.
-            let l = &self.data.mass_chol;
             let r_q = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
             for (k, p) in self.protected.iter().enumerate() {
                 let pk = point_kinematics(&self.model, &self.data, &p.frame, &p.offset);
                 let jlin: SMatrix<f64, 3, N> = pk.jacobian.fixed_rows::<3>(0).into_owned();
-                let mut minv_jlin_t: SMatrix<f64, N, 3> = jlin.transpose();
-                forward_substitute(l, &mut minv_jlin_t);
-                back_substitute(l, &mut minv_jlin_t);
+                let minv_jlin_t: SMatrix<f64, N, 3> =
+                    mass_inverse_times(&self.data, &jlin.transpose());
                 self.protected_jlin[k] = jlin;
                 point_states[k] = BarrierState {
                     rho: pk.position,
@@ -927,20 +925,21 @@ impl<const N: usize> Controller<N> {
         // B's linear columns are M⁻¹J_linᵀ = Pᵀ, which the barrier state holds already; only
         // the angular ones are solved for here.
         if let Some(lim) = &self.limits {
-            let mut b_ang: nalgebra::SMatrix<f64, N, 3> = jac.fixed_rows::<3>(3).transpose();
-            forward_substitute(&self.data.mass_chol, &mut b_ang);
-            back_substitute(&self.data.mass_chol, &mut b_ang);
+            let b_ang: nalgebra::SMatrix<f64, N, 3> =
+                mass_inverse_times(&self.data, &jac.fixed_rows::<3>(3).transpose());
             let p = &bs.lin_per_torque;
-            let mut qdd0 = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
-            forward_substitute(&self.data.mass_chol, &mut qdd0);
-            back_substitute(&self.data.mass_chol, &mut qdd0);
+            let qdd0 = mass_inverse_times(
+                &self.data,
+                &(tau_hat - jt_fext - self.data.coriolis_qd + tau_ns),
+            );
             // The robust margin: q̈ moves by −M⁻¹e for an estimate error e, |e_i| ≤ δ_i.
             let robust = self.torque_error.iter().any(|x| *x > 0.0);
-            let mut minv = JointMat::<N>::identity();
-            if robust {
-                forward_substitute(&self.data.mass_chol, &mut minv);
-                back_substitute(&self.data.mass_chol, &mut minv);
-            }
+            let minv = if robust {
+                let li = &self.data.mass_chol_inv;
+                li.tr_mul(li)
+            } else {
+                JointMat::<N>::identity()
+            };
             let (q, qd) = (self.data.q, self.data.qd);
             let mut h_min = f64::INFINITY;
             for j in 0..N {
@@ -1036,8 +1035,7 @@ impl<const N: usize> Controller<N> {
             || sphere_rows.any(|i| row_violated(&self.rows_a[i], self.rows_b[i], &u_a))
         {
             let l = self.data.mass_chol;
-            let mut linv = JointMat::<N>::identity();
-            forward_substitute(&l, &mut linv);
+            let linv = self.data.mass_chol_inv;
             let exact = matches!(
                 self.settings.form,
                 DynamicsForm::Exact | DynamicsForm::Exact6

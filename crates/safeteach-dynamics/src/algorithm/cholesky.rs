@@ -3,12 +3,42 @@
 use crate::{Data, JointVec};
 use nalgebra::SMatrix;
 
-/// Factors `data.mass` into `data.mass_chol` (lower triangle; the strict upper triangle is zero).
-/// Returns `false` (and sets `mass_chol_ok = false`) if `M` is not numerically positive definite
-/// or not finite.
+/// Factors `data.mass` into `data.mass_chol` (lower triangle; the strict upper triangle is zero)
+/// and forms its inverse `data.mass_chol_inv`. Returns `false` (and sets `mass_chol_ok = false`)
+/// if `M` is not numerically positive definite or not finite.
 pub fn cholesky_factor<const N: usize>(data: &mut Data<N>) -> bool {
     data.mass_chol_ok = cholesky_in_place(&data.mass, &mut data.mass_chol);
+    if data.mass_chol_ok {
+        lower_inverse(&data.mass_chol, &mut data.mass_chol_inv);
+    }
     data.mass_chol_ok
+}
+
+/// `L⁻¹` of a lower-triangular `L` with a non-zero diagonal, column by column by forward
+/// substitution on the unit vectors, skipping the zeros above the diagonal.
+pub fn lower_inverse<const N: usize>(l: &SMatrix<f64, N, N>, inv: &mut SMatrix<f64, N, N>) {
+    inv.fill(0.0);
+    for j in 0..N {
+        inv[(j, j)] = 1.0 / l[(j, j)];
+        for i in (j + 1)..N {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= l[(i, k)] * inv[(k, j)];
+            }
+            inv[(i, j)] = s / l[(i, i)];
+        }
+    }
+}
+
+/// `M⁻¹ B = L⁻ᵀ (L⁻¹ B)` with the inverse factor of [`cholesky_factor`] (which must have
+/// returned `true`).
+#[inline]
+pub fn mass_inverse_times<const N: usize, const C: usize>(
+    data: &Data<N>,
+    b: &SMatrix<f64, N, C>,
+) -> SMatrix<f64, N, C> {
+    let li = &data.mass_chol_inv;
+    li.tr_mul(&(li * b))
 }
 
 /// `L` with `A = L Lᵀ` for a symmetric `A` (only the lower triangle is read).
@@ -74,8 +104,5 @@ pub fn back_substitute<const N: usize, const C: usize>(
 
 /// `M⁻¹ b` with the factor of [`cholesky_factor`] (which must have returned `true`).
 pub fn cholesky_solve<const N: usize>(data: &Data<N>, b: &JointVec<N>) -> JointVec<N> {
-    let mut x = *b;
-    forward_substitute(&data.mass_chol, &mut x);
-    back_substitute(&data.mass_chol, &mut x);
-    x
+    mass_inverse_times(data, b)
 }

@@ -10,7 +10,7 @@
 //! The controller needs `M_ξ⁻¹ C_ξ ξ̇`, which simplifies to `J M⁻¹ C q̇ − J̇ q̇` (no matrix `C`,
 //! no `J⁻¹`): that is what the exact safety constraint uses.
 
-use super::cholesky::{back_substitute, cholesky_in_place, forward_substitute};
+use super::cholesky::{back_substitute, cholesky_in_place, forward_substitute, lower_inverse};
 use crate::{Data, Mat6, Model, Vec6};
 use nalgebra::{SMatrix, SVector};
 
@@ -83,15 +83,12 @@ pub fn operational_space<const N: usize>(
     if !data.mass_chol_ok {
         return clear(data, OperationalSpaceStatus::MassNotFactored);
     }
-    let l = data.mass_chol;
+    let li = data.mass_chol_inv;
     // X = L⁻¹ Jᵀ, so M_ξ⁻¹ = J M⁻¹ Jᵀ = Xᵀ X (19), symmetric by construction.
-    let mut x: SMatrix<f64, N, 6> = data.jacobian.transpose();
-    forward_substitute(&l, &mut x);
+    let x: SMatrix<f64, N, 6> = li * data.jacobian.transpose();
     data.mxi_inv = x.tr_mul(&x);
     // M_ξ⁻¹ C_ξ ξ̇ = J M⁻¹ C q̇ − J̇ q̇.
-    let mut mc: SVector<f64, N> = data.coriolis_qd;
-    forward_substitute(&l, &mut mc);
-    back_substitute(&l, &mut mc);
+    let mc: SVector<f64, N> = li.tr_mul(&(li * data.coriolis_qd));
     data.mxi_inv_cxi_xid = data.jacobian * mc - data.jdot_qd;
 
     let cond;
@@ -125,9 +122,9 @@ pub fn operational_space<const N: usize>(
         if !cholesky_in_place(&data.mxi_inv, &mut lc) {
             return clear(data, OperationalSpaceStatus::Singular);
         }
-        let mut lam = Mat6::identity();
-        forward_substitute(&lc, &mut lam);
-        back_substitute(&lc, &mut lam);
+        let mut lci = Mat6::zeros();
+        lower_inverse(&lc, &mut lci);
+        let lam = lci.tr_mul(&lci);
         let cond_lambda = norm1(&data.mxi_inv) * norm1(&lam);
         if cond_lambda.is_nan() || cond_lambda > SINGULAR {
             return clear(data, OperationalSpaceStatus::Singular);
@@ -138,9 +135,9 @@ pub fn operational_space<const N: usize>(
         let jjt = data.jacobian * data.jacobian.transpose();
         let mut ljj = Mat6::zeros();
         cond = if cholesky_in_place(&jjt, &mut ljj) {
-            let mut inv = Mat6::identity();
-            forward_substitute(&ljj, &mut inv);
-            back_substitute(&ljj, &mut inv);
+            let mut lji = Mat6::zeros();
+            lower_inverse(&ljj, &mut lji);
+            let inv = lji.tr_mul(&lji);
             (norm1(&jjt) * norm1(&inv)).sqrt()
         } else {
             f64::INFINITY
@@ -150,8 +147,7 @@ pub fn operational_space<const N: usize>(
         }
         data.mxi = (lam + lam.transpose()) * 0.5;
         // J̄ = M⁻¹ Jᵀ Λ = L⁻ᵀ X Λ.
-        let mut minv_jt = x;
-        back_substitute(&l, &mut minv_jt);
+        let minv_jt = li.tr_mul(&x);
         let jbar = minv_jt * data.mxi;
         data.gxi = jbar.tr_mul(&data.gravity);
         data.nullspace = SMatrix::identity() - data.jacobian.tr_mul(&jbar.transpose());
@@ -159,9 +155,7 @@ pub fn operational_space<const N: usize>(
         if full {
             // Khatib's μ: C_ξ = Λ (J M⁻¹ C − J̇) J̄, the task-space Coriolis matrix of a
             // redundant arm for the joint velocity J̄ ξ̇ (no null-space motion).
-            let mut minv_c = data.coriolis;
-            forward_substitute(&l, &mut minv_c);
-            back_substitute(&l, &mut minv_c);
+            let minv_c = li.tr_mul(&(li * data.coriolis));
             data.cxi = data.mxi * (data.jacobian * minv_c - data.jdot) * jbar;
         } else {
             data.cxi.fill(0.0);

@@ -14,7 +14,7 @@
 use crate::settings::DynamicsForm;
 use crate::MAX_JOINTS;
 use nalgebra::{Matrix3, SMatrix, Vector3};
-use safeteach_dynamics::algorithm::cholesky::{back_substitute, forward_substitute};
+use safeteach_dynamics::algorithm::cholesky::mass_inverse_times;
 use safeteach_dynamics::{Data, JointVec, Vec6};
 
 /// State of the tool and its predicted dynamics for the barrier.
@@ -71,10 +71,9 @@ impl BarrierState {
         } else {
             Vector3::zeros()
         };
-        // Pᵀ = M⁻¹ J_linᵀ by the Cholesky factor of M.
-        let mut pt: SMatrix<f64, N, 3> = data.jacobian.fixed_rows::<3>(0).transpose();
-        forward_substitute(&data.mass_chol, &mut pt);
-        back_substitute(&data.mass_chol, &mut pt);
+        // Pᵀ = M⁻¹ J_linᵀ by the inverse Cholesky factor of M.
+        let pt: SMatrix<f64, N, 3> =
+            mass_inverse_times(data, &data.jacobian.fixed_rows::<3>(0).transpose());
         let (w, c) = if form == DynamicsForm::Kinematic {
             // A point mass: v̇ = f / m_k, nothing else.
             let inv_m = 1.0 / kinematic_mass;
