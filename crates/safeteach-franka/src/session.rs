@@ -267,6 +267,8 @@ pub fn run(
             velocities: anchored.obstacle_velocities.clone(),
             a_br: scenario.file.controller.a_br,
         },
+        dt: scenario.file.controller.dt,
+        tank_lower_bound: scenario.file.controller.tank.lower_bound,
     }
     .start(consumer)?;
     let k_c = match &law {
@@ -363,7 +365,7 @@ pub(crate) struct Callback {
 }
 
 impl Callback {
-    fn cycle(&mut self, state: &RobotState) -> Torques {
+    pub(crate) fn cycle(&mut self, state: &RobotState) -> Torques {
         let started = Instant::now();
         let ms = state.time.as_millis();
         let t0 = *self.first_ms.get_or_insert(ms);
@@ -523,7 +525,7 @@ pub mod bench {
 
     /// A sphere 10 mm from the tool at the start, a reference through it, a second sphere that
     /// moves: the constrained path, the QP and `set_obstacle` all run in the measured cycles.
-    const NEAR: &str = r#"
+    pub(crate) const NEAR: &str = r#"
 name = "near"
 duration = 3.0
 [robot]
@@ -542,7 +544,7 @@ time = 2.0
 offset = [0.0, 0.2, 0.0]
 "#;
 
-    const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    pub(crate) const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
     pub(crate) fn callback(law: LawChoice) -> (Callback, rtrb::Consumer<CycleRecord>) {
         let sc = TeachScenario::from_str(NEAR, "near.toml", None).unwrap();

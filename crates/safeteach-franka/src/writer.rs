@@ -1,5 +1,5 @@
 //! The writer thread: drains the ring into `log.csv` (and the taught path with `--record`) and
-//! keeps what the summary and the figures need. The columns are `simulate`'s (`log.csv`,
+//! keeps what the summary and the figures need ([`WriterStats`]). The columns are `simulate`'s (`log.csv`,
 //! `docs/log-columns.md`) for seven joints, without the twin's columns and the simulated
 //! operator's force, followed by what only the robot has (docs/franka.md, "log.csv"). As in
 //! `simulate`, `rho`, `v`, `dist` and `h` are recomputed from each row's `(q, q̇)` with the
@@ -11,10 +11,10 @@ use crate::replay;
 use nalgebra::Vector3;
 use safeteach::barrier::shape::{shape_values, signed_distance};
 use safeteach::barrier::sphere::barrier_value;
-use safeteach::{Obstacle, StepRecord, StepTiming, MAX_OBSTACLES};
+use safeteach::{Obstacle, StepRecord, MAX_OBSTACLES};
 use safeteach_dynamics::{forward_kinematics_velocity, Data, JointVec, Model};
-use safeteach_sim::run::{Joints, Sample};
-use safeteach_sim::truth::{ToolState, MAX_BODIES};
+use safeteach_sim::summary::RecordStats;
+use safeteach_sim::truth::{ToolState, TruthBuilder, MAX_BODIES};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -119,9 +119,130 @@ impl Truth {
     }
 }
 
-/// What the writer kept: every logged cycle as `simulate`'s [`Sample`] with its recomputed
-/// [`ToolState`], and the robot's own numbers.
+/// Rows of a [`Chunked`] store per chunk: each chunk is allocated once at this capacity and
+/// never grows, so a store holds at most one partly filled chunk beyond its rows.
+pub const CHUNK: usize = 1 << 13;
+
+/// A growing sequence kept as fixed chunks of [`CHUNK`] elements instead of one `Vec` (whose
+/// doubling would hold up to twice the memory of its elements, and copy them on each growth).
+#[derive(Clone, Debug)]
+pub struct Chunked<T> {
+    chunks: Vec<Vec<T>>,
+    len: usize,
+}
+
+impl<T> Default for Chunked<T> {
+    fn default() -> Self {
+        Self {
+            chunks: Vec::new(),
+            len: 0,
+        }
+    }
+}
+
+impl<T: Copy> Chunked<T> {
+    /// Appends `x`.
+    pub fn push(&mut self, x: T) {
+        match self.chunks.last_mut() {
+            Some(c) if c.len() < CHUNK => c.push(x),
+            _ => {
+                let mut c = Vec::with_capacity(CHUNK);
+                c.push(x);
+                self.chunks.push(c);
+            }
+        }
+        self.len += 1;
+    }
+
+    /// Elements pushed.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether none was pushed.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Element `i` (panics past the end).
+    pub fn get(&self, i: usize) -> T {
+        self.chunks[i / CHUNK][i % CHUNK]
+    }
+
+    /// The elements in order.
+    pub fn iter(&self) -> impl Iterator<Item = &T> + '_ {
+        self.chunks.iter().flatten()
+    }
+
+    /// Bytes of heap the store holds: its chunks' capacities and the list of chunks.
+    pub fn heap_bytes(&self) -> usize {
+        self.chunks
+            .iter()
+            .map(|c| c.capacity() * std::mem::size_of::<T>())
+            .sum::<usize>()
+            + self.chunks.capacity() * std::mem::size_of::<Vec<T>>()
+    }
+}
+
+/// What Figs. 2–5 draw of one cycle (the tool's `ρ` and `h` are in [`FigureSeries`]): the
+/// translational parts of `F̂_ext` and of `K'`'s diagonal (the only ones Fig. 4 draws), the
+/// torques of Fig. 5 and the reference `ρ_d` (Fig. 2's dashed path) as `f32`, which is far
+/// below a pixel (relative 6·10⁻⁸); the time and the tool's position as `f64`, so that the
+/// closest approach and the minimum of `h` that the figures print are the full-precision ones.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FigureRow {
+    /// Time (s).
+    pub t: f64,
+    /// Tool position `ρ` (m), recomputed from `q`.
+    pub rho: [f64; 3],
+    /// Reference position `ρ_d` (m).
+    pub rho_d: [f32; 3],
+    /// `F̂_ext` x, y, z (N).
+    pub fext: [f32; 3],
+    /// `K'` x, y, z (N/m).
+    pub k: [f32; 3],
+    /// Torque with gravity (Nm).
+    pub tau: [f32; 7],
+    /// Nominal torque (Nm).
+    pub tau_nominal: [f32; 7],
+}
+
+/// Every cycle's [`FigureRow`] and `h` to each obstacle (`f64`), in [`Chunked`] stores.
 #[derive(Clone, Debug, Default)]
+pub struct FigureSeries {
+    /// Obstacles with an `h` per cycle.
+    pub obstacles: usize,
+    /// One row per cycle.
+    pub rows: Chunked<FigureRow>,
+    /// `h[cycle * obstacles + i]` (m/s).
+    pub h: Chunked<f64>,
+}
+
+impl FigureSeries {
+    /// `h` of cycle `k` to obstacle `i`.
+    pub fn h(&self, k: usize, i: usize) -> f64 {
+        self.h.get(k * self.obstacles + i)
+    }
+}
+
+/// Most times of rate-limited steps that the writer keeps (the summary lists the first 20).
+pub const RATE_LIMITED_TIMES: usize = 20;
+
+/// What the writer keeps of the cycles: a bounded amount per cycle, not the cycles.
+///
+/// Every number of `summary.json` is computed from every cycle as it arrives, by `simulate`'s
+/// own accumulators: the ground truth of the safety verdict (minima, first intrusion, first
+/// non-finite value, first fault) by [`TruthBuilder`] from each cycle's recomputed
+/// [`ToolState`], the per-record statistics (active steps and intervals, `K'`/`D'` range,
+/// tank minimum, `max |τ|`, `max |τ̇|`, flags, statuses, the passivity verdict) by
+/// [`RecordStats`]; their state does not grow with the run (except one entry per active
+/// interval). What does grow, per cycle: the QP's and the callback's wall times (`u32` each,
+/// for exact nearest-rank percentiles) and what the figures draw ([`FigureSeries`]:
+/// [`FigureRow`] and one `f64` `h` per obstacle), all in [`Chunked`] stores:
+/// [`WriterStats::BYTES_PER_CYCLE`] plus 8 bytes per obstacle, about 8.6 MB per minute of
+/// 1 kHz cycles with one obstacle (the full [`safeteach_sim::run::Sample`] and [`ToolState`]
+/// kept before were about 3.1 kB a cycle, 186 MB a minute).
+#[derive(Clone, Debug)]
 pub struct WriterStats {
     /// Rows written.
     pub rows: usize,
@@ -129,22 +250,110 @@ pub struct WriterStats {
     pub first_ms: Option<u64>,
     /// The robot's clock at the last row (ms).
     pub last_ms: Option<u64>,
-    /// Times (s) of the steps where `limit_rate` changed the command.
-    pub rate_limited: Vec<f64>,
-    /// Callback wall times (ns), one per row.
-    pub callback_ns: Vec<u32>,
+    /// Steps where `limit_rate` changed the command.
+    pub rate_limited_steps: usize,
+    /// The first [`RATE_LIMITED_TIMES`] of their times (s).
+    pub rate_limited_times: Vec<f64>,
     /// Smallest `control_command_success_rate` seen.
     pub min_success_rate: Option<f64>,
-    /// One sample per row: the controller's record (an empty one for the plumbing law), `q`,
-    /// `q̇`, the torque with gravity, the nominal torque, and `F̂_ext` in place of the
-    /// simulator's true wrench (which a robot does not know).
-    pub samples: Vec<Sample>,
-    /// The tool state of each row, from its `(q, q̇)`.
-    pub tools: Vec<ToolState>,
-    /// The reference position `ρ_d` of each row (m).
-    pub reference: Vec<[f64; 3]>,
     /// Whether the rows have the controller's records (false: the plumbing law).
     pub controller: bool,
+    /// The time of the last row (s).
+    pub last_time: Option<f64>,
+    /// The statistics of the controller's records (an empty one for the plumbing law).
+    pub records: RecordStats,
+    /// The ground truth of the safety verdict so far (the tool as the only body).
+    pub truth: TruthBuilder,
+    /// The QP's wall time of each row (ns).
+    pub qp_ns: Chunked<u32>,
+    /// The callback's wall time of each row (ns).
+    pub callback_ns: Chunked<u32>,
+    /// What the figures draw.
+    pub figures: FigureSeries,
+}
+
+impl WriterStats {
+    /// Bytes the writer keeps per cycle besides `h` (8 per obstacle): a [`FigureRow`] and two
+    /// wall times.
+    pub const BYTES_PER_CYCLE: usize =
+        std::mem::size_of::<FigureRow>() + 2 * std::mem::size_of::<u32>();
+
+    /// Nothing yet, for `obstacles` (the first [`MAX_OBSTACLES`] count), control period `dt`
+    /// (s) and the tank's lower bound `delta` (J).
+    pub fn new(obstacles: &[Obstacle], dt: f64, delta: f64) -> Self {
+        Self {
+            rows: 0,
+            first_ms: None,
+            last_ms: None,
+            rate_limited_steps: 0,
+            rate_limited_times: Vec::new(),
+            min_success_rate: None,
+            controller: false,
+            last_time: None,
+            records: RecordStats::new(dt, delta),
+            truth: TruthBuilder::new(obstacles, &["tool".to_string()]),
+            qp_ns: Chunked::default(),
+            callback_ns: Chunked::default(),
+            figures: FigureSeries {
+                obstacles: obstacles.len().min(MAX_OBSTACLES),
+                ..FigureSeries::default()
+            },
+        }
+    }
+
+    /// Bytes of heap the per-cycle stores hold (what grows with the run).
+    pub fn heap_bytes(&self) -> usize {
+        self.qp_ns.heap_bytes()
+            + self.callback_ns.heap_bytes()
+            + self.figures.rows.heap_bytes()
+            + self.figures.h.heap_bytes()
+    }
+
+    /// Takes in one cycle with its recomputed tool state.
+    pub fn add(&mut self, r: &CycleRecord, tool: &ToolState) {
+        self.rows += 1;
+        self.first_ms.get_or_insert(r.robot_time_ms);
+        self.last_ms = Some(r.robot_time_ms);
+        if r.rate_limited {
+            self.rate_limited_steps += 1;
+            if self.rate_limited_times.len() < RATE_LIMITED_TIMES {
+                self.rate_limited_times.push(r.time);
+            }
+        }
+        self.min_success_rate = Some(
+            self.min_success_rate
+                .map_or(r.success_rate, |m| m.min(r.success_rate)),
+        );
+        self.controller |= r.step.is_some();
+        let empty;
+        let record = match &r.step {
+            Some(s) => s,
+            None => {
+                empty = StepRecord::empty(r.time);
+                &empty
+            }
+        };
+        self.last_time = Some(record.time);
+        self.records.push(record, &r.tau);
+        self.truth
+            .push(Some(tool), record.time, &r.tau, record.status);
+        self.qp_ns.push(r.qp_ns);
+        self.callback_ns.push(r.callback_ns);
+        let f32s = |v: &[f64]| -> [f32; 3] { std::array::from_fn(|i| v[i] as f32) };
+        let f7 = |v: &[f64; 7]| -> [f32; 7] { v.map(|x| x as f32) };
+        self.figures.rows.push(FigureRow {
+            t: record.time,
+            rho: [tool.rho.x, tool.rho.y, tool.rho.z],
+            rho_d: f32s(&r.reference_position),
+            fext: f32s(record.fext_hat.as_slice()),
+            k: std::array::from_fn(|i| record.k_prime[(i, i)] as f32),
+            tau: f7(&r.tau),
+            tau_nominal: f7(&r.tau_nominal),
+        });
+        for i in 0..self.figures.obstacles {
+            self.figures.h.push(tool.h[i]);
+        }
+    }
 }
 
 /// Writes one number as `simulate`'s log does: `{}`, or `{:e}` below 1e-5 and from 1e16 in
@@ -165,25 +374,6 @@ fn nums<W: Write>(w: &mut W, xs: &[f64]) -> std::io::Result<()> {
         number(w, *x)?;
     }
     Ok(())
-}
-
-fn joints(v: &[f64; 7]) -> Joints {
-    std::array::from_fn(|j| if j < 7 { v[j] } else { 0.0 })
-}
-
-/// The sample of a cycle.
-fn sample(r: &CycleRecord) -> Sample {
-    let record = r.step.unwrap_or_else(|| StepRecord::empty(r.time));
-    Sample {
-        record,
-        timing: StepTiming { qp_ns: r.qp_ns },
-        q: joints(&r.q),
-        qd: joints(&r.dq),
-        tau: joints(&r.tau),
-        tau_nominal: joints(&r.tau_nominal),
-        fext: record.fext_hat,
-        step_ns: r.callback_ns,
-    }
 }
 
 fn write_row<W: Write>(
@@ -263,26 +453,6 @@ fn write_row<W: Write>(
     writeln!(w)
 }
 
-impl WriterStats {
-    fn add(&mut self, r: &CycleRecord, tool: ToolState) {
-        self.rows += 1;
-        self.first_ms.get_or_insert(r.robot_time_ms);
-        self.last_ms = Some(r.robot_time_ms);
-        if r.rate_limited {
-            self.rate_limited.push(r.time);
-        }
-        self.callback_ns.push(r.callback_ns);
-        self.min_success_rate = Some(
-            self.min_success_rate
-                .map_or(r.success_rate, |m| m.min(r.success_rate)),
-        );
-        self.controller |= r.step.is_some();
-        self.samples.push(sample(r));
-        self.tools.push(tool);
-        self.reference.push(r.reference_position);
-    }
-}
-
 /// The writer: where it writes and how many obstacle columns the log has.
 pub struct Writer {
     /// `log.csv`.
@@ -293,6 +463,10 @@ pub struct Writer {
     pub obstacles: usize,
     /// What `rho`, `v`, `dist` and `h` are recomputed with.
     pub truth: Truth,
+    /// The control period (s).
+    pub dt: f64,
+    /// The tank's lower bound `δ` (J), for the passivity verdict.
+    pub tank_lower_bound: f64,
 }
 
 impl Writer {
@@ -314,6 +488,7 @@ impl Writer {
         let log_path = self.log.clone();
         let record_path = self.record.clone();
         let truth = self.truth;
+        let mut stats = WriterStats::new(&truth.obstacles, self.dt, self.tank_lower_bound);
         Ok(std::thread::spawn(move || {
             let mut data = Data::new(&truth.model);
             let log_err = io_error(&log_path);
@@ -321,7 +496,6 @@ impl Writer {
             if let (Some(w), Some(p)) = (record.as_mut(), &record_path) {
                 writeln!(w, "{}", replay::header(7)).map_err(io_error(p))?;
             }
-            let mut stats = WriterStats::default();
             loop {
                 let mut drained = false;
                 while let Ok(r) = ring.pop() {
@@ -338,7 +512,7 @@ impl Writer {
                         )
                         .map_err(io_error(p))?;
                     }
-                    stats.add(&r, tool);
+                    stats.add(&r, &tool);
                 }
                 if ring.is_abandoned() && ring.is_empty() {
                     break;

@@ -11,7 +11,7 @@ use crate::run::Sample;
 use crate::scenario::Scenario;
 use crate::simulate::Simulation;
 use crate::truth::{expected_steps, Approach, RunTruth};
-use safeteach::{DynamicsForm, Obstacle, StepFlag, StepFlags, StepStatus};
+use safeteach::{DynamicsForm, Obstacle, StepFlag, StepFlags, StepRecord, StepStatus};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -306,75 +306,270 @@ fn finite(x: f64) -> Option<f64> {
 /// the time of the first step of a run of consecutive constrained steps, `t1` the time of its last
 /// plus `dt` (its command holds until then), so the lengths add up to the active time.
 pub fn active_intervals(samples: &[Sample], dt: f64) -> Vec<[f64; 2]> {
-    let mut out: Vec<[f64; 2]> = Vec::new();
-    let mut prev_active = false;
+    let mut iv = ActiveIntervals::new(dt);
     for s in samples {
-        let a = s.record.active();
-        let t = s.record.time;
-        if a {
-            match (prev_active, out.last_mut()) {
-                (true, Some(iv)) => iv[1] = t + dt,
-                _ => out.push([t, t + dt]),
-            }
-        }
-        prev_active = a;
+        iv.push(&s.record);
     }
-    out
+    iv.intervals
 }
 
 /// The passivity verdict of a run: the tank never below `delta` (with [`TANK_TOLERANCE_J`]) and
 /// no step flagged `tank_limit` (a step flagged `decomposition_failed` booked the correction's
 /// power directly and is passive; the reason counts them).
 pub fn passivity(s: &[Sample], delta: f64) -> Verdict {
-    let time_of = |k: usize| s[k].record.time;
-    let (tank_min, tank_min_k) = s
-        .iter()
-        .enumerate()
-        .map(|(k, x)| (x.record.tank_energy, k))
-        .fold((f64::INFINITY, 0), |b, c| if c.0 < b.0 { c } else { b });
-    let below = s
-        .iter()
-        .position(|x| x.record.tank_energy < delta - TANK_TOLERANCE_J);
-    let flagged = |flag: StepFlag| {
-        let first = s.iter().position(|x| x.record.flags.contains(flag));
-        let count = s.iter().filter(|x| x.record.flags.contains(flag)).count();
-        first.map(|k| (k, count))
-    };
-    let mut reasons = Vec::new();
-    if let Some(k) = below {
-        reasons.push(format!(
-            "the tank fell below δ = {delta} J at t = {:.3} s ({} J)",
-            time_of(k),
-            s[k].record.tank_energy
-        ));
+    let mut p = Passivity::new(delta);
+    for x in s {
+        p.push(&x.record);
     }
-    if let Some((k, count)) = flagged(StepFlag::TankLimit) {
-        reasons.push(format!(
-            "the tank could not pay for the step's booking: first tank_limit at t = {:.3} s \
-             ({count} steps)",
-            time_of(k)
-        ));
+    p.verdict()
+}
+
+/// [`active_intervals`] one step at a time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActiveIntervals {
+    dt: f64,
+    prev_active: bool,
+    /// The intervals so far.
+    pub intervals: Vec<[f64; 2]>,
+}
+
+impl ActiveIntervals {
+    /// No step yet; control period `dt` (s).
+    pub fn new(dt: f64) -> Self {
+        ActiveIntervals {
+            dt,
+            prev_active: false,
+            intervals: Vec::new(),
+        }
     }
-    if reasons.is_empty() {
-        let direct = match flagged(StepFlag::DecompositionFailed) {
-            Some((_, count)) => format!(
+
+    /// The next step's record.
+    pub fn push(&mut self, r: &StepRecord) {
+        let a = r.active();
+        let t = r.time;
+        if a {
+            match (self.prev_active, self.intervals.last_mut()) {
+                (true, Some(iv)) => iv[1] = t + self.dt,
+                _ => self.intervals.push([t, t + self.dt]),
+            }
+        }
+        self.prev_active = a;
+    }
+}
+
+/// [`passivity`] one step at a time: the tank's minimum and the first steps that fail it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Passivity {
+    delta: f64,
+    /// The first step's time (s): where the minimum is reported when no tank energy is smaller
+    /// than infinity.
+    first_time: Option<f64>,
+    /// The smallest tank energy (J) and the time of the first step with it.
+    tank_min: (f64, Option<f64>),
+    /// The first step below `δ − TANK_TOLERANCE_J`: its time and energy.
+    below: Option<(f64, f64)>,
+    /// The first step flagged `tank_limit` (its time) and how many were.
+    tank_limit: (Option<f64>, usize),
+    /// Steps flagged `decomposition_failed`.
+    decomposition_failed: usize,
+}
+
+impl Passivity {
+    /// No step yet; the tank's lower bound `delta` (J).
+    pub fn new(delta: f64) -> Self {
+        Passivity {
+            delta,
+            first_time: None,
+            tank_min: (f64::INFINITY, None),
+            below: None,
+            tank_limit: (None, 0),
+            decomposition_failed: 0,
+        }
+    }
+
+    /// The next step's record.
+    pub fn push(&mut self, r: &StepRecord) {
+        self.first_time.get_or_insert(r.time);
+        if r.tank_energy < self.tank_min.0 {
+            self.tank_min = (r.tank_energy, Some(r.time));
+        }
+        if self.below.is_none() && r.tank_energy < self.delta - TANK_TOLERANCE_J {
+            self.below = Some((r.time, r.tank_energy));
+        }
+        if r.flags.contains(StepFlag::TankLimit) {
+            self.tank_limit.0.get_or_insert(r.time);
+            self.tank_limit.1 += 1;
+        }
+        if r.flags.contains(StepFlag::DecompositionFailed) {
+            self.decomposition_failed += 1;
+        }
+    }
+
+    /// The verdict of the steps pushed.
+    pub fn verdict(&self) -> Verdict {
+        let delta = self.delta;
+        let mut reasons = Vec::new();
+        if let Some((t, e)) = self.below {
+            reasons.push(format!(
+                "the tank fell below δ = {delta} J at t = {t:.3} s ({e} J)"
+            ));
+        }
+        if let (Some(t), count) = self.tank_limit {
+            reasons.push(format!(
+                "the tank could not pay for the step's booking: first tank_limit at t = {t:.3} s \
+                 ({count} steps)"
+            ));
+        }
+        if !reasons.is_empty() {
+            return Verdict {
+                value: false,
+                reason: reasons.join("; "),
+            };
+        }
+        let direct = match self.decomposition_failed {
+            0 => String::new(),
+            count => format!(
                 " ({count} steps without a variation (51) booked the correction's power directly)"
             ),
-            None => String::new(),
         };
+        let (tank_min, at) = self.tank_min;
         Verdict {
             value: true,
             reason: format!(
                 "tank ≥ δ = {delta} J throughout (min {tank_min:.4} J at t = {:.3} s); no step \
                  flagged tank_limit{direct}",
-                s.get(tank_min_k).map_or(0.0, |x| x.record.time)
+                at.or(self.first_time).unwrap_or(0.0)
             ),
         }
-    } else {
-        Verdict {
-            value: false,
-            reason: reasons.join("; "),
+    }
+}
+
+/// The statistics of a run's controller records that `summary.json` reports, accumulated one
+/// step at a time (the simulator's summary and the robot's share them): the active steps and
+/// intervals, the range of `K'` and `D'` over the steps that did not fault (a fault's record
+/// holds zeros), the smallest tank energy, the largest `|τ_j|` and `|τ̇_j|`, the flags and
+/// statuses seen, the steps flagged `effort_limit`, and the passivity verdict.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordStats {
+    /// Steps pushed.
+    pub steps: usize,
+    /// Constrained steps.
+    pub active_steps: usize,
+    /// The active intervals.
+    pub intervals: ActiveIntervals,
+    k_min: f64,
+    k_max: f64,
+    d_max: f64,
+    tank_min: f64,
+    max_abs_tau: f64,
+    max_rate: f64,
+    /// The flags set in at least one step.
+    pub flags: StepFlags,
+    /// Steps per status name.
+    pub statuses: BTreeMap<&'static str, usize>,
+    /// Steps flagged `effort_limit`.
+    pub effort_limit_steps: usize,
+    /// The passivity verdict's state.
+    pub passivity: Passivity,
+}
+
+impl RecordStats {
+    /// No step yet: control period `dt` (s), the tank's lower bound `delta` (J).
+    pub fn new(dt: f64, delta: f64) -> Self {
+        RecordStats {
+            steps: 0,
+            active_steps: 0,
+            intervals: ActiveIntervals::new(dt),
+            k_min: f64::INFINITY,
+            k_max: f64::NEG_INFINITY,
+            d_max: f64::NEG_INFINITY,
+            tank_min: f64::INFINITY,
+            max_abs_tau: 0.0,
+            max_rate: 0.0,
+            flags: StepFlags::default(),
+            statuses: BTreeMap::new(),
+            effort_limit_steps: 0,
+            passivity: Passivity::new(delta),
         }
+    }
+
+    /// The next step: its record and its commanded torque (Nm).
+    pub fn push(&mut self, r: &StepRecord, tau: &[f64]) {
+        self.steps += 1;
+        self.active_steps += usize::from(r.active());
+        self.intervals.push(r);
+        if !matches!(r.status, StepStatus::Fault(_)) {
+            for i in 0..3 {
+                self.k_min = self.k_min.min(r.k_prime[(i, i)]);
+                self.k_max = self.k_max.max(r.k_prime[(i, i)]);
+                self.d_max = self.d_max.max(r.d_prime[(i, i)]);
+            }
+        }
+        if r.tank_energy < self.tank_min {
+            self.tank_min = r.tank_energy;
+        }
+        self.max_abs_tau = tau.iter().fold(self.max_abs_tau, |m, x| m.max(x.abs()));
+        self.max_rate = self.max_rate.max(r.max_torque_rate);
+        self.flags |= r.flags;
+        *self.statuses.entry(r.status.as_str()).or_default() += 1;
+        self.effort_limit_steps += usize::from(r.flags.contains(StepFlag::EffortLimit));
+        self.passivity.push(r);
+    }
+
+    /// The records of `samples` with their torques.
+    pub fn of(samples: &[Sample], dt: f64, delta: f64) -> Self {
+        let mut st = RecordStats::new(dt, delta);
+        for s in samples {
+            st.push(&s.record, &s.tau);
+        }
+        st
+    }
+
+    /// The range of `K'` and `D'` with the nominal `K` (translational diagonal, N/m).
+    pub fn stiffness(&self, k_nominal: [f64; 3]) -> StiffnessRange {
+        StiffnessRange {
+            k_nominal,
+            k_min: finite(self.k_min),
+            k_max: finite(self.k_max),
+            d_max: finite(self.d_max),
+        }
+    }
+
+    /// The smallest tank energy (J).
+    pub fn min_tank_energy(&self) -> Option<f64> {
+        finite(self.tank_min)
+    }
+
+    /// The largest `|τ_j|` (Nm).
+    pub fn max_abs_tau(&self) -> Option<f64> {
+        finite(self.max_abs_tau)
+    }
+
+    /// The largest `|τ̇_j|` (Nm/s).
+    pub fn max_abs_tau_rate(&self) -> Option<f64> {
+        finite(self.max_rate)
+    }
+
+    /// The active intervals as `summary.json` has them.
+    pub fn active_intervals(&self) -> Vec<Interval> {
+        self.intervals
+            .intervals
+            .iter()
+            .map(|&[a, b]| Interval(a, b))
+            .collect()
+    }
+
+    /// The names of the flags seen.
+    pub fn flags_seen(&self) -> Vec<String> {
+        self.flags.iter().map(|f| f.as_str().to_string()).collect()
+    }
+
+    /// Steps per status name.
+    pub fn statuses_seen(&self) -> BTreeMap<String, usize> {
+        self.statuses
+            .iter()
+            .map(|(k, v)| (k.to_string(), *v))
+            .collect()
     }
 }
 
@@ -446,41 +641,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         sim.unguided.plant_failure,
         expected,
     );
-    let active_steps = s.iter().filter(|x| x.record.active()).count();
-
-    // K' and D' exist only for steps that did not fault (a fault's record holds zeros).
-    let regular = || {
-        s.iter()
-            .filter(|x| !matches!(x.record.status, StepStatus::Fault(_)))
-    };
-    let k_trans = || regular().flat_map(|x| (0..3).map(move |i| x.record.k_prime[(i, i)]));
-    let k_min = k_trans().fold(f64::INFINITY, f64::min);
-    let k_max = k_trans().fold(f64::NEG_INFINITY, f64::max);
-    let d_max = regular()
-        .flat_map(|x| (0..3).map(move |i| x.record.d_prime[(i, i)]))
-        .fold(f64::NEG_INFINITY, f64::max);
-    let tank_min = s
-        .iter()
-        .map(|x| x.record.tank_energy)
-        .fold(f64::INFINITY, |b, c| if c < b { c } else { b });
-    let max_abs_tau = s
-        .iter()
-        .flat_map(|x| x.tau.iter())
-        .fold(0.0, |m: f64, x| m.max(x.abs()));
-    let max_rate = s
-        .iter()
-        .map(|x| x.record.max_torque_rate)
-        .fold(0.0, f64::max);
-    let flags = s
-        .iter()
-        .fold(StepFlags::default(), |a, x| a | x.record.flags);
-    let flags_seen: Vec<String> = flags.iter().map(|f| f.as_str().to_string()).collect();
-    let mut statuses_seen = BTreeMap::new();
-    for x in s {
-        *statuses_seen
-            .entry(x.record.status.as_str().to_string())
-            .or_default() += 1;
-    }
+    let rs = RecordStats::of(s, dt, sim.settings.tank.lower_bound);
     let safety = truth.safety();
     let obstacles = obstacle_summaries(&sim.obstacles, &truth);
     Summary {
@@ -499,34 +660,23 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         min_h: truth.min_h.and_then(|b| finite(b.h)),
         min_h_time_s: truth.min_h.and_then(|b| finite(b.time_s)),
         closest: MinMargin::of(truth.closest, &truth.bodies),
-        active_intervals: active_intervals(s, dt)
-            .into_iter()
-            .map(|[a, b]| Interval(a, b))
-            .collect(),
-        active_steps,
-        active_time_s: active_steps as f64 * dt,
-        stiffness: StiffnessRange {
-            k_nominal: [
-                sim.settings.stiffness[0],
-                sim.settings.stiffness[1],
-                sim.settings.stiffness[2],
-            ],
-            k_min: finite(k_min),
-            k_max: finite(k_max),
-            d_max: finite(d_max),
-        },
-        min_tank_energy: finite(tank_min),
+        active_intervals: rs.active_intervals(),
+        active_steps: rs.active_steps,
+        active_time_s: rs.active_steps as f64 * dt,
+        stiffness: rs.stiffness([
+            sim.settings.stiffness[0],
+            sim.settings.stiffness[1],
+            sim.settings.stiffness[2],
+        ]),
+        min_tank_energy: rs.min_tank_energy(),
         delta: sim.settings.tank.lower_bound,
-        max_abs_tau: finite(max_abs_tau),
-        max_abs_tau_rate: finite(max_rate),
-        effort_limit_exceeded_steps: s
-            .iter()
-            .filter(|x| x.record.flags.contains(StepFlag::EffortLimit))
-            .count(),
+        max_abs_tau: rs.max_abs_tau(),
+        max_abs_tau_rate: rs.max_abs_tau_rate(),
+        effort_limit_exceeded_steps: rs.effort_limit_steps,
         qp_time_ns: Percentiles::of(s.iter().map(|x| x.timing.qp_ns).collect()),
         step_time_ns: Percentiles::of(s.iter().map(|x| x.step_ns).collect()),
-        flags_seen,
-        statuses_seen,
+        flags_seen: rs.flags_seen(),
+        statuses_seen: rs.statuses_seen(),
         k_c: finite(sim.guided.k_c),
         wall_s: sim.wall_s,
         plant_failure_time_s: truth.plant_failure.and_then(|p| finite(p.time_s)),
@@ -545,7 +695,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
             value: safety.is_safe(),
             reason: safety.reason(),
         },
-        passive: passivity(s, sim.settings.tank.lower_bound),
+        passive: rs.passivity.verdict(),
     }
 }
 

@@ -250,7 +250,7 @@ impl RunTruth {
     }
 
     /// The ground truth from the tool states of a run (`tools[k]` of `samples[k]`), with the
-    /// names of its bodies (`tool` first).
+    /// names of its bodies (`tool` first): every sample through a [`TruthBuilder`].
     pub fn from_tools(
         tools: &[ToolState],
         samples: &[Sample],
@@ -259,90 +259,15 @@ impl RunTruth {
         plant_failure: Option<usize>,
         expected_steps: usize,
     ) -> RunTruth {
-        let m = obstacles.len().min(MAX_OBSTACLES);
+        let mut b = TruthBuilder::new(obstacles, bodies);
+        for (k, s) in samples.iter().enumerate() {
+            b.push(tools.get(k), s.record.time, &s.tau, s.record.status);
+        }
         let at = |step: usize| StepAt {
             step,
             time_s: samples.get(step).map_or(f64::NAN, |s| s.record.time),
         };
-        let mut truth = RunTruth {
-            steps: samples.len(),
-            expected_steps,
-            obstacles: m,
-            closest: None,
-            closest_per_obstacle: Vec::new(),
-            closest_per_pair: Vec::new(),
-            bodies: bodies.to_vec(),
-            min_h: None,
-            first_intrusion: None,
-            first_non_finite_state: None,
-            first_non_finite_command: None,
-            first_fault: None,
-            plant_failure: plant_failure.map(at),
-        };
-        let mut per: Vec<Option<Approach>> = vec![None; m];
-        let nb = bodies.len().clamp(1, MAX_BODIES);
-        let mut pairs: Vec<Option<Approach>> = vec![None; nb * m];
-        for (k, (t, s)) in tools.iter().zip(samples).enumerate() {
-            let time_s = s.record.time;
-            for (i, best) in per.iter_mut().enumerate() {
-                let a = Approach {
-                    margin_m: t.margin[i],
-                    step: k,
-                    time_s,
-                    obstacle: i,
-                    shape: obstacles[i].shape_name(),
-                    body: t.body[i] as usize,
-                };
-                for b in 0..nb {
-                    let pa = Approach {
-                        margin_m: if nb == 1 {
-                            t.margin[i]
-                        } else {
-                            t.body_margin[b][i]
-                        },
-                        body: b,
-                        ..a
-                    };
-                    let slot = &mut pairs[b * m + i];
-                    if worse(pa.margin_m, slot.map(|c| c.margin_m)) {
-                        *slot = Some(pa);
-                    }
-                }
-                if worse(a.margin_m, truth.closest.map(|c| c.margin_m)) {
-                    truth.closest = Some(a);
-                }
-                if worse(a.margin_m, best.map(|c| c.margin_m)) {
-                    *best = Some(a);
-                }
-                if worse(t.h[i], truth.min_h.map(|b| b.h)) {
-                    truth.min_h = Some(BarrierAt {
-                        h: t.h[i],
-                        step: k,
-                        time_s,
-                        obstacle: i,
-                    });
-                }
-                if truth.first_intrusion.is_none() && a.margin_m < -SAFE_TOLERANCE_M {
-                    truth.first_intrusion = Some(a);
-                }
-                if truth.first_non_finite_state.is_none()
-                    && !(t.margin[i].is_finite() && t.h[i].is_finite())
-                {
-                    truth.first_non_finite_state = Some(at(k));
-                }
-            }
-        }
-        truth.closest_per_obstacle = per.into_iter().flatten().collect();
-        truth.closest_per_pair = pairs.into_iter().flatten().collect();
-        truth.first_non_finite_command = samples
-            .iter()
-            .position(|s| !s.tau.iter().all(|x| x.is_finite()))
-            .map(at);
-        truth.first_fault = samples
-            .iter()
-            .position(|s| matches!(s.record.status, StepStatus::Fault(_)))
-            .map(|k| (at(k), samples[k].record.status));
-        truth
+        b.finish(plant_failure.map(at), expected_steps)
     }
 
     /// The safety verdict: every reason the run is not safe, in the order of [`Unsafe`]'s
@@ -375,6 +300,132 @@ impl RunTruth {
             obstacles: self.obstacles,
             steps: self.steps,
             bodies: self.bodies.clone(),
+        }
+    }
+}
+
+/// [`RunTruth`] one step at a time, for a run whose steps are not kept (the robot's writer
+/// thread): [`TruthBuilder::push`] each step in order, then [`TruthBuilder::finish`]. It holds
+/// the running minima and first occurrences only, so its size does not grow with the run;
+/// [`RunTruth::from_tools`] is this over the slices.
+#[derive(Clone, Debug)]
+pub struct TruthBuilder {
+    truth: RunTruth,
+    shapes: Vec<&'static str>,
+    per: Vec<Option<Approach>>,
+    pairs: Vec<Option<Approach>>,
+    nb: usize,
+}
+
+impl TruthBuilder {
+    /// For the first [`MAX_OBSTACLES`] of `obstacles` and the bodies named `bodies` (`tool`
+    /// first).
+    pub fn new(obstacles: &[Obstacle], bodies: &[String]) -> Self {
+        let m = obstacles.len().min(MAX_OBSTACLES);
+        let nb = bodies.len().clamp(1, MAX_BODIES);
+        TruthBuilder {
+            truth: RunTruth {
+                steps: 0,
+                expected_steps: 0,
+                obstacles: m,
+                closest: None,
+                closest_per_obstacle: Vec::new(),
+                closest_per_pair: Vec::new(),
+                bodies: bodies.to_vec(),
+                min_h: None,
+                first_intrusion: None,
+                first_non_finite_state: None,
+                first_non_finite_command: None,
+                first_fault: None,
+                plant_failure: None,
+            },
+            shapes: obstacles.iter().take(m).map(|o| o.shape_name()).collect(),
+            per: vec![None; m],
+            pairs: vec![None; nb * m],
+            nb,
+        }
+    }
+
+    /// Steps pushed.
+    pub fn steps(&self) -> usize {
+        self.truth.steps
+    }
+
+    /// The next step: its tool state (`None`: the step has none, its margins do not count),
+    /// its time (s), its commanded torque and its status.
+    pub fn push(&mut self, tool: Option<&ToolState>, time_s: f64, tau: &[f64], status: StepStatus) {
+        let k = self.truth.steps;
+        self.truth.steps += 1;
+        let at = StepAt { step: k, time_s };
+        let truth = &mut self.truth;
+        let m = self.per.len();
+        let nb = self.nb;
+        if let Some(t) = tool {
+            for (i, best) in self.per.iter_mut().enumerate() {
+                let a = Approach {
+                    margin_m: t.margin[i],
+                    step: k,
+                    time_s,
+                    obstacle: i,
+                    shape: self.shapes[i],
+                    body: t.body[i] as usize,
+                };
+                for b in 0..nb {
+                    let pa = Approach {
+                        margin_m: if nb == 1 {
+                            t.margin[i]
+                        } else {
+                            t.body_margin[b][i]
+                        },
+                        body: b,
+                        ..a
+                    };
+                    let slot = &mut self.pairs[b * m + i];
+                    if worse(pa.margin_m, slot.map(|c| c.margin_m)) {
+                        *slot = Some(pa);
+                    }
+                }
+                if worse(a.margin_m, truth.closest.map(|c| c.margin_m)) {
+                    truth.closest = Some(a);
+                }
+                if worse(a.margin_m, best.map(|c| c.margin_m)) {
+                    *best = Some(a);
+                }
+                if worse(t.h[i], truth.min_h.map(|b| b.h)) {
+                    truth.min_h = Some(BarrierAt {
+                        h: t.h[i],
+                        step: k,
+                        time_s,
+                        obstacle: i,
+                    });
+                }
+                if truth.first_intrusion.is_none() && a.margin_m < -SAFE_TOLERANCE_M {
+                    truth.first_intrusion = Some(a);
+                }
+                if truth.first_non_finite_state.is_none()
+                    && !(t.margin[i].is_finite() && t.h[i].is_finite())
+                {
+                    truth.first_non_finite_state = Some(at);
+                }
+            }
+        }
+        if truth.first_non_finite_command.is_none() && !tau.iter().all(|x| x.is_finite()) {
+            truth.first_non_finite_command = Some(at);
+        }
+        if truth.first_fault.is_none() && matches!(status, StepStatus::Fault(_)) {
+            truth.first_fault = Some((at, status));
+        }
+    }
+
+    /// The ground truth of the steps pushed, with the step where the plant failed (the robot:
+    /// where an error ended the motion) and the steps the run should have had.
+    pub fn finish(self, plant_failure: Option<StepAt>, expected_steps: usize) -> RunTruth {
+        RunTruth {
+            expected_steps,
+            plant_failure,
+            closest_per_obstacle: self.per.into_iter().flatten().collect(),
+            closest_per_pair: self.pairs.into_iter().flatten().collect(),
+            ..self.truth
         }
     }
 }
