@@ -14,6 +14,29 @@ pub enum LawChoice {
     /// `τ − G = −d q̇` (Nm s/rad): the robot holds the arm against gravity and the joints are
     /// damped. Not a teaching controller: it exercises the loop without `Controller<7>`.
     JointDamping(f64),
+    /// `τ − G = −d q̇` on every joint but `joint` (0-based), which gets the constant `torque`
+    /// (Nm) instead: nothing stops that joint, so it speeds up until the robot's safety
+    /// controller aborts the motion (`joint_velocity_violation`). Only for the loopback test
+    /// that a reflex ends the session with exit status 3; no command-line option selects it.
+    ConstantTorque {
+        /// The driven joint (0-based).
+        joint: usize,
+        /// Its torque without gravity (Nm).
+        torque: f64,
+        /// The other joints' damping `d` (Nm s/rad).
+        damping: f64,
+    },
+}
+
+impl LawChoice {
+    /// The name `summary.json` gives the law (`robot.law`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Controller => "controller",
+            Self::JointDamping(_) => "joint_damping",
+            Self::ConstantTorque { .. } => "constant_torque",
+        }
+    }
 }
 
 /// One cycle's output of a law.
@@ -31,10 +54,13 @@ pub(crate) struct LawOutput {
 /// The law with its state.
 pub(crate) enum Law {
     Controller(Box<Controller<7>>),
+    /// The plumbing laws: joint damping, and with `push` one joint driven by a constant
+    /// torque (joint, Nm) instead.
     JointDamping {
         model: Box<Model<7>>,
         data: Box<Data<7>>,
         damping: f64,
+        push: Option<(usize, f64)>,
     },
 }
 
@@ -71,10 +97,14 @@ impl Law {
                 model,
                 data,
                 damping,
+                push,
             } => {
                 forward_kinematics(model, data, q);
                 gravity(model, data);
-                let tau_ng = -*damping * qd;
+                let mut tau_ng = -*damping * qd;
+                if let Some((j, torque)) = *push {
+                    tau_ng[j] = torque;
+                }
                 LawOutput {
                     tau: tau_ng + data.gravity,
                     tau_without_gravity: tau_ng,
@@ -84,6 +114,25 @@ impl Law {
                 }
             }
         }
+    }
+
+    /// The plumbing law of `choice` (`None` for the controller) on `model`.
+    pub fn plumbing(choice: LawChoice, model: &Model<7>) -> Option<Self> {
+        let (damping, push) = match choice {
+            LawChoice::Controller => return None,
+            LawChoice::JointDamping(d) => (d, None),
+            LawChoice::ConstantTorque {
+                joint,
+                torque,
+                damping,
+            } => (damping, Some((joint.min(6), torque))),
+        };
+        Some(Self::JointDamping {
+            model: Box::new(model.clone()),
+            data: Box::new(Data::new(model)),
+            damping,
+            push,
+        })
     }
 
     /// The tool pose at the last step's `q` (position, quaternion `[x, y, z, w]`).

@@ -14,7 +14,7 @@ use franka::{
     DELTA_T, MAX_CUTOFF_FREQUENCY, MAX_TORQUE_RATE,
 };
 use safeteach::{Controller, Reference};
-use safeteach_dynamics::{Data, JointVec};
+use safeteach_dynamics::JointVec;
 use safeteach_sim::trajectory::Trajectory;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -237,8 +237,9 @@ pub fn run(
             (Source::Replay(r), d)
         }
     };
-    let law = match opts.law {
-        LawChoice::Controller => Law::Controller(Box::new(
+    let law = match Law::plumbing(opts.law, &scenario.model) {
+        Some(plumbing) => plumbing,
+        None => Law::Controller(Box::new(
             Controller::new(
                 scenario.model.clone(),
                 scenario.file.controller.clone(),
@@ -249,11 +250,6 @@ pub fn run(
                 source,
             })?,
         )),
-        LawChoice::JointDamping(damping) => Law::JointDamping {
-            model: Box::new(scenario.model.clone()),
-            data: Box::new(Data::new(&scenario.model)),
-            damping,
-        },
     };
 
     let (producer, consumer) = rtrb::RingBuffer::<CycleRecord>::new(RING_CAPACITY);
@@ -554,11 +550,7 @@ offset = [0.0, 0.2, 0.0]
                 Controller::new(sc.model.clone(), sc.file.controller.clone(), &a.obstacles)
                     .unwrap(),
             )),
-            LawChoice::JointDamping(d) => Law::JointDamping {
-                model: Box::new(sc.model.clone()),
-                data: Box::new(Data::new(&sc.model)),
-                damping: d,
-            },
+            plumbing => Law::plumbing(plumbing, &sc.model).unwrap(),
         };
         let (producer, consumer) = rtrb::RingBuffer::new(RING_CAPACITY);
         let cb = Callback {
@@ -626,7 +618,7 @@ mod tests {
     use super::bench::{callback, states};
 
     /// The callback allocates nothing: 3000 cycles of the controller (constrained, with a
-    /// moving obstacle) and of the plumbing law, under a counting allocator that is shown to
+    /// moving obstacle) and of the plumbing laws, under a counting allocator that is shown to
     /// count.
     #[test]
     fn the_callback_allocates_nothing() {
@@ -635,7 +627,15 @@ mod tests {
         });
         assert_eq!(live.count_total, 1, "the counting allocator is not active");
         let st = states(3000);
-        for law in [LawChoice::Controller, LawChoice::JointDamping(2.0)] {
+        for law in [
+            LawChoice::Controller,
+            LawChoice::JointDamping(2.0),
+            LawChoice::ConstantTorque {
+                joint: 5,
+                torque: 3.0,
+                damping: 2.0,
+            },
+        ] {
             let (mut cb, mut consumer) = callback(law);
             let mut last = [0.0; 7];
             let info = allocation_counter::measure(|| {

@@ -81,7 +81,7 @@ pub struct RobotSummary {
     pub address: String,
     /// FCI version (`V10` FR3, `V5` Panda).
     pub fci: String,
-    /// The law (`controller`, or the plumbing tests' `joint_damping`).
+    /// The law (`controller`, or the plumbing tests' `joint_damping` and `constant_torque`).
     pub law: String,
     /// Robot time from the first to the last logged cycle (s).
     pub duration_s: f64,
@@ -383,10 +383,7 @@ impl TeachSummary {
         let robot = RobotSummary {
             address: f.opts.address.clone(),
             fci: format!("{:?}", f.version),
-            law: match f.opts.law {
-                crate::law::LawChoice::Controller => "controller".into(),
-                crate::law::LawChoice::JointDamping(_) => "joint_damping".into(),
-            },
+            law: f.opts.law.name().into(),
             duration_s,
             cycles,
             logged,

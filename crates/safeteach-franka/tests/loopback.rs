@@ -210,3 +210,103 @@ fn start_check_refuses_then_moves_to_q0() {
         );
     }
 }
+
+/// A reflex: joint 6 driven by a constant 3 Nm (the plumbing law `ConstantTorque`, the other
+/// joints damped) speeds up until franka-sim's safety controller aborts the motion, as the robot
+/// does on a 3 Nm torque ramp on joint 6. The session ends with the robot's error (exit status
+/// 3) naming the reflex franka-sim logged; log.csv holds every cycle the writer received, up to
+/// the abort, under an intact header; summary.json records the error and the exit status.
+#[test]
+fn a_reflex_gives_exit_status_3_and_complete_outputs() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = out_dir("reflex");
+    let Some(sim) = server(&out) else { return };
+    let sc = TeachScenario::from_str(&HOLD.replace("2.0", "10.0"), "hold.toml", None).unwrap();
+    let law = LawChoice::ConstantTorque {
+        joint: 5,
+        torque: 3.0,
+        damping: 2.0,
+    };
+    let opts = options(&sim, &out, law);
+    let s = run(&sc, &Motion::Scenario, &opts, &mut |_| {}).unwrap();
+    let e = s.error.expect("the motion ends with the robot's error");
+
+    // The documented error: the robot aborted (exit status 3), naming the reflex as franka-sim
+    // reports it.
+    assert!(matches!(e, TeachError::Robot { .. }), "{e:?}");
+    assert_eq!(e.exit_status(), exit::ROBOT_ERROR);
+    assert_eq!(exit::ROBOT_ERROR, 3);
+    // franka-sim's line `NAME: dq joint J = X rad/s, limit L rad/s -- aborting the motion`.
+    let reflexes = sim.reflex_lines();
+    let abort = reflexes
+        .iter()
+        .find(|l| l.contains("aborting the motion"))
+        .unwrap_or_else(|| panic!("franka-sim did not abort: {reflexes:?}"));
+    let what = abort
+        .split(" franka_sim.franka_sim_server: ")
+        .nth(1)
+        .unwrap();
+    let name = what.split(':').next().unwrap();
+    assert_eq!(name, "joint_velocity_violation", "{abort}");
+    assert!(what.contains("dq joint 6"), "{abort}");
+    let limit: f64 = what
+        .split("limit ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("no limit in {abort}"));
+    let message = e.to_string();
+    assert!(
+        message.contains("aborted by the robot") && message.contains(name),
+        "{message}"
+    );
+    assert_eq!(s.summary.robot.stop, StopReason::Error);
+    // The abort came before the duration, while joint 6 was at speed.
+    assert!(s.summary.robot.duration_s < 9.0, "{:?}", s.summary.robot);
+
+    // log.csv: the header the writer writes, every row complete, one row per cycle the writer
+    // received (none dropped on the way from the callback), the last one at the abort.
+    let text = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header, safeteach_franka::writer::log_columns(0));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(
+        rows.iter().all(|r| r.len() == header.len()),
+        "a truncated row"
+    );
+    assert_eq!(rows.len(), s.stats.rows);
+    assert_eq!(rows.len() as u64, s.summary.robot.logged);
+    assert_eq!(s.summary.robot.dropped, 0);
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let ms: Vec<u64> = rows
+        .iter()
+        .map(|r| r[col("robot_time_ms")].parse().unwrap())
+        .collect();
+    assert!(
+        ms.windows(2).all(|w| w[0] < w[1]),
+        "robot time not increasing"
+    );
+    assert_eq!(ms.last().copied(), s.stats.last_ms);
+    assert_eq!(ms.first().copied(), s.stats.first_ms);
+    // The log reaches the abort: its last cycle has joint 6 past the limit franka-sim names
+    // (franka-sim aborts 0.1 rad/s beyond it, and the joint gains about 0.02 rad/s a cycle).
+    let dq6: f64 = rows.last().unwrap()[col("qd6")].parse().unwrap();
+    assert!(
+        dq6 > limit,
+        "joint 6 at {dq6} rad/s in the last row, limit {limit} rad/s"
+    );
+
+    // summary.json: the error, the exit status, the motion's end as the plant failure.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let robot = &json["robot"];
+    assert_eq!(robot["error"], serde_json::Value::from(message.clone()));
+    assert_eq!(robot["exit_status"], 3);
+    assert_eq!(robot["stop"], "error");
+    assert_eq!(robot["law"], "constant_torque");
+    let last_t: f64 = rows.last().unwrap()[col("t")].parse().unwrap();
+    assert_eq!(json["plant_failure_time_s"].as_f64(), Some(last_t));
+    assert_eq!(json["safe"]["value"], false);
+    assert_eq!(json["steps"], rows.len());
+}
