@@ -1033,12 +1033,28 @@ mod tests {
             "{retained} retained, {held} held"
         );
         let mb = retained as f64 / 1e6;
-        let before =
-            n * (std::mem::size_of::<Sample>() + std::mem::size_of::<ToolState>() + 24 + 4);
+        // The same minute as the writer kept it before: a full Sample, ToolState, ρ_d and
+        // callback time per cycle, each in a Vec.
+        let mut old = None;
+        let full = allocation_counter::measure(|| {
+            let mut data = Data::new(&truth.model);
+            let mut samples = Vec::new();
+            let mut kept_tools = Vec::new();
+            let mut reference = Vec::new();
+            let mut callback = Vec::new();
+            for r in &minute {
+                samples.push(full_sample(r));
+                kept_tools.push(truth.tool_state(&mut data, &r.q, &r.dq, r.time));
+                reference.push(r.reference_position);
+                callback.push(r.callback_ns);
+            }
+            old = Some((samples, kept_tools, reference, callback));
+        });
+        drop(old);
         println!(
             "a minute of cycles ({m} obstacles): {mb:.2} MB kept ({held} bytes in the stores); \
-             the full Sample and ToolState per cycle were {:.1} MB before doubling",
-            before as f64 / 1e6
+             the full cycles kept before: {:.1} MB",
+            full.bytes_current as f64 / 1e6
         );
         assert!(mb < 10.0, "{mb} MB per minute");
     }
