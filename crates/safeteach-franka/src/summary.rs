@@ -157,9 +157,9 @@ pub struct SessionFacts<'a> {
 
 /// `simulate`'s summary of the logged cycles ([`safeteach_sim::summary::summary`]'s
 /// definitions, by the same accumulators, fed every cycle by the writer): the safety verdict
-/// is [`safeteach_sim::truth::RunTruth::safety`] of the tool states recomputed from the logged `q`, `q̇` with the
-/// controller's model; a motion that a robot error ended counts as the simulator's plant
-/// failure (at the last logged cycle).
+/// is [`safeteach_sim::truth::RunTruth::safety`] of the tool states recomputed from the logged
+/// `q`, `q̇` with the controller's model; a motion that a robot error ended counts as the
+/// simulator's plant failure (at the last logged cycle).
 pub fn run_summary(stats: &WriterStats, f: &SessionFacts<'_>) -> Summary {
     let settings: &Settings = &f.scenario.file.controller;
     let dt = settings.dt;

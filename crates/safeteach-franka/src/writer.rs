@@ -1,9 +1,9 @@
 //! The writer thread: drains the ring into `log.csv` (and the taught path with `--record`) and
-//! keeps what the summary and the figures need ([`WriterStats`]). The columns are `simulate`'s (`log.csv`,
-//! `docs/log-columns.md`) for seven joints, without the twin's columns and the simulated
-//! operator's force, followed by what only the robot has (docs/franka.md, "log.csv"). As in
-//! `simulate`, `rho`, `v`, `dist` and `h` are recomputed from each row's `(q, q̇)` with the
-//! controller's model ([`Truth`]).
+//! keeps what the summary and the figures need ([`WriterStats`]). The columns are `simulate`'s
+//! (`log.csv`, `docs/log-columns.md`) for seven joints, without the twin's columns and the
+//! simulated operator's force, followed by what only the robot has (docs/franka.md, "log.csv").
+//! As in `simulate`, `rho`, `v`, `dist` and `h` are recomputed from each row's `(q, q̇)` with
+//! the controller's model ([`Truth`]).
 
 use crate::error::{io_error, TeachError};
 use crate::record::CycleRecord;
