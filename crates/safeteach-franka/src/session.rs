@@ -14,7 +14,7 @@ use franka::{
     DELTA_T, MAX_CUTOFF_FREQUENCY, MAX_TORQUE_RATE,
 };
 use safeteach::{Controller, Reference};
-use safeteach_dynamics::{Data, JointVec};
+use safeteach_dynamics::JointVec;
 use safeteach_sim::trajectory::Trajectory;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -237,8 +237,9 @@ pub fn run(
             (Source::Replay(r), d)
         }
     };
-    let law = match opts.law {
-        LawChoice::Controller => Law::Controller(Box::new(
+    let law = match Law::plumbing(opts.law, &scenario.model) {
+        Some(plumbing) => plumbing,
+        None => Law::Controller(Box::new(
             Controller::new(
                 scenario.model.clone(),
                 scenario.file.controller.clone(),
@@ -249,11 +250,6 @@ pub fn run(
                 source,
             })?,
         )),
-        LawChoice::JointDamping(damping) => Law::JointDamping {
-            model: Box::new(scenario.model.clone()),
-            data: Box::new(Data::new(&scenario.model)),
-            damping,
-        },
     };
 
     let (producer, consumer) = rtrb::RingBuffer::<CycleRecord>::new(RING_CAPACITY);
@@ -267,6 +263,8 @@ pub fn run(
             velocities: anchored.obstacle_velocities.clone(),
             a_br: scenario.file.controller.a_br,
         },
+        dt: scenario.file.controller.dt,
+        tank_lower_bound: scenario.file.controller.tank.lower_bound,
     }
     .start(consumer)?;
     let k_c = match &law {
@@ -363,7 +361,7 @@ pub(crate) struct Callback {
 }
 
 impl Callback {
-    fn cycle(&mut self, state: &RobotState) -> Torques {
+    pub(crate) fn cycle(&mut self, state: &RobotState) -> Torques {
         let started = Instant::now();
         let ms = state.time.as_millis();
         let t0 = *self.first_ms.get_or_insert(ms);
@@ -523,7 +521,7 @@ pub mod bench {
 
     /// A sphere 10 mm from the tool at the start, a reference through it, a second sphere that
     /// moves: the constrained path, the QP and `set_obstacle` all run in the measured cycles.
-    const NEAR: &str = r#"
+    pub(crate) const NEAR: &str = r#"
 name = "near"
 duration = 3.0
 [robot]
@@ -542,7 +540,7 @@ time = 2.0
 offset = [0.0, 0.2, 0.0]
 "#;
 
-    const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    pub(crate) const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
     pub(crate) fn callback(law: LawChoice) -> (Callback, rtrb::Consumer<CycleRecord>) {
         let sc = TeachScenario::from_str(NEAR, "near.toml", None).unwrap();
@@ -552,11 +550,7 @@ offset = [0.0, 0.2, 0.0]
                 Controller::new(sc.model.clone(), sc.file.controller.clone(), &a.obstacles)
                     .unwrap(),
             )),
-            LawChoice::JointDamping(d) => Law::JointDamping {
-                model: Box::new(sc.model.clone()),
-                data: Box::new(Data::new(&sc.model)),
-                damping: d,
-            },
+            plumbing => Law::plumbing(plumbing, &sc.model).unwrap(),
         };
         let (producer, consumer) = rtrb::RingBuffer::new(RING_CAPACITY);
         let cb = Callback {
@@ -624,7 +618,7 @@ mod tests {
     use super::bench::{callback, states};
 
     /// The callback allocates nothing: 3000 cycles of the controller (constrained, with a
-    /// moving obstacle) and of the plumbing law, under a counting allocator that is shown to
+    /// moving obstacle) and of the plumbing laws, under a counting allocator that is shown to
     /// count.
     #[test]
     fn the_callback_allocates_nothing() {
@@ -633,7 +627,15 @@ mod tests {
         });
         assert_eq!(live.count_total, 1, "the counting allocator is not active");
         let st = states(3000);
-        for law in [LawChoice::Controller, LawChoice::JointDamping(2.0)] {
+        for law in [
+            LawChoice::Controller,
+            LawChoice::JointDamping(2.0),
+            LawChoice::ConstantTorque {
+                joint: 5,
+                torque: 3.0,
+                damping: 2.0,
+            },
+        ] {
             let (mut cb, mut consumer) = callback(law);
             let mut last = [0.0; 7];
             let info = allocation_counter::measure(|| {
