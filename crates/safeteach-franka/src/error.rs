@@ -122,7 +122,7 @@ impl TeachError {
             FrankaError::Network(message) => Self::Connection {
                 address,
                 during,
-                message,
+                message: one_line(&message),
             },
             FrankaError::Control(c) => {
                 let names = c.last_motion_errors.names();
@@ -134,16 +134,28 @@ impl TeachError {
                     } else {
                         names.join(", ")
                     },
-                    message: c.message,
+                    message: one_line(&c.message),
                 }
             }
             other => Self::Command {
                 address,
                 command: during,
-                message: other.to_string(),
+                message: one_line(&other.to_string()),
             },
         }
     }
+}
+
+/// franka-rs's message on one line (its reflex messages carry a second line, e.g.
+/// `control_command_success_rate: 1`): the lines, trimmed, joined by `; `, so that the error
+/// is the single `error: …` line on stderr that docs/franka.md promises.
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// `io::Error` → [`TeachError::Io`] for `path`.
@@ -151,5 +163,21 @@ pub(crate) fn io_error(path: &std::path::Path) -> impl Fn(std::io::Error) -> Tea
     move |source| TeachError::Io {
         file: path.display().to_string(),
         source,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::one_line;
+
+    /// A reflex message of franka-rs (two lines) becomes one; a one-line message is unchanged.
+    #[test]
+    fn robot_messages_are_one_line() {
+        let m = "libfranka: Move command aborted: motion aborted by reflex! \
+                 [\"joint_velocity_violation\"]\ncontrol_command_success_rate: 1\n";
+        let one = one_line(m);
+        assert!(!one.contains('\n'), "{one}");
+        assert!(one.ends_with("[\"joint_velocity_violation\"]; control_command_success_rate: 1"));
+        assert_eq!(one_line("connection refused"), "connection refused");
     }
 }
