@@ -226,10 +226,7 @@ pub fn run_summary(stats: &WriterStats, f: &SessionFacts<'_>) -> Summary {
             min_h: None,
             active_time_s: 0.0,
         },
-        safe: Verdict {
-            value: safety.is_safe(),
-            reason: safety.reason(),
-        },
+        safe: rs.safety_verdict(&safety),
         passive: if stats.controller {
             rs.passivity.verdict()
         } else {
@@ -863,7 +860,29 @@ mod tests {
             },
             safe: Verdict {
                 value: safety.is_safe(),
-                reason: safety.reason(),
+                reason: {
+                    // The relaxed obstacle rows, as a fold over the samples.
+                    let relaxed: Vec<f64> = s
+                        .iter()
+                        .filter(|x| x.record.flags.contains(StepFlag::ObstacleRelaxed))
+                        .map(|x| x.record.time)
+                        .collect();
+                    let intrusion = safety
+                        .failures
+                        .iter()
+                        .any(|u| matches!(u, safeteach_sim::truth::Unsafe::Intrusion(_)));
+                    match (intrusion, relaxed.first()) {
+                        (true, Some(t)) => format!(
+                            "{}; the obstacle rows were relaxed on {} steps from t = {t:.3} s \
+                             (obstacle_relaxed): no command within the effort and rate limits \
+                             could meet them: what pushed the arm there exceeded what it can \
+                             resist within those limits",
+                            safety.reason(),
+                            relaxed.len()
+                        ),
+                        _ => safety.reason(),
+                    }
+                },
             },
             passive,
         }

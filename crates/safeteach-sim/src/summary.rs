@@ -10,7 +10,7 @@ use crate::output::{io_error, OutputError};
 use crate::run::Sample;
 use crate::scenario::Scenario;
 use crate::simulate::Simulation;
-use crate::truth::{expected_steps, Approach, RunTruth};
+use crate::truth::{expected_steps, Approach, RunTruth, Safety, Unsafe};
 use safeteach::{DynamicsForm, Obstacle, StepFlag, StepFlags, StepRecord, StepStatus};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -469,6 +469,9 @@ pub struct RecordStats {
     pub statuses: BTreeMap<&'static str, usize>,
     /// Steps flagged `effort_limit`.
     pub effort_limit_steps: usize,
+    /// Steps flagged `obstacle_relaxed` (no command within the hard rows met the obstacle
+    /// rows), and the time of the first (s).
+    pub obstacle_relaxed: (usize, Option<f64>),
     /// The passivity verdict's state.
     pub passivity: Passivity,
 }
@@ -489,6 +492,7 @@ impl RecordStats {
             flags: StepFlags::default(),
             statuses: BTreeMap::new(),
             effort_limit_steps: 0,
+            obstacle_relaxed: (0, None),
             passivity: Passivity::new(delta),
         }
     }
@@ -513,6 +517,10 @@ impl RecordStats {
         self.flags |= r.flags;
         *self.statuses.entry(r.status.as_str()).or_default() += 1;
         self.effort_limit_steps += usize::from(r.flags.contains(StepFlag::EffortLimit));
+        if r.flags.contains(StepFlag::ObstacleRelaxed) {
+            self.obstacle_relaxed.0 += 1;
+            self.obstacle_relaxed.1.get_or_insert(r.time);
+        }
         self.passivity.push(r);
     }
 
@@ -523,6 +531,30 @@ impl RecordStats {
             st.push(&s.record, &s.tau);
         }
         st
+    }
+
+    /// The safety verdict of `safety` with these records: for a run with an intrusion, the
+    /// reason also says when the obstacle rows had to be relaxed (`obstacle_relaxed`: no
+    /// command within the effort and rate rows met them, i.e. the arm could not resist what
+    /// pushed it there), since that, not the filter, is then the cause.
+    pub fn safety_verdict(&self, safety: &Safety) -> Verdict {
+        let mut reason = safety.reason();
+        let intrusion = safety
+            .failures
+            .iter()
+            .any(|u| matches!(u, Unsafe::Intrusion(_)));
+        if let (true, (n, Some(t))) = (intrusion, self.obstacle_relaxed) {
+            reason += &format!(
+                "; the obstacle rows were relaxed on {n} steps from t = {t:.3} s \
+                 (obstacle_relaxed): no command within the effort and rate limits could \
+                 meet them: what pushed the arm there exceeded what it can resist within \
+                 those limits"
+            );
+        }
+        Verdict {
+            value: safety.is_safe(),
+            reason,
+        }
     }
 
     /// The range of `K'` and `D'` with the nominal `K` (translational diagonal, N/m).
@@ -691,10 +723,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
                 .count() as f64
                 * dt,
         },
-        safe: Verdict {
-            value: safety.is_safe(),
-            reason: safety.reason(),
-        },
+        safe: rs.safety_verdict(&safety),
         passive: rs.passivity.verdict(),
     }
 }

@@ -551,7 +551,24 @@ impl Safety {
                 .failures
                 .iter()
                 .map(|u| match u {
-                    Unsafe::Intrusion(a) => Named(a, &self.bodies).to_string(),
+                    Unsafe::Intrusion(a) => {
+                        let mut t = Named(a, &self.bodies).to_string();
+                        // The first crossing of the tolerance is rarely the deepest point.
+                        if let Some(d) = self.closest.filter(|d| d.margin_m < a.margin_m) {
+                            t += &format!(
+                                ", deepest {:.2} mm inside {}{} at t = {:.3} s",
+                                -d.margin_m * 1e3,
+                                region_name(d.shape, d.obstacle, false),
+                                if self.bodies.len() > 1 {
+                                    format!(" ({})", body_label(&self.bodies, d.body))
+                                } else {
+                                    String::new()
+                                },
+                                d.time_s
+                            );
+                        }
+                        t
+                    }
                     other => other.to_string(),
                 })
                 .collect::<Vec<_>>()
@@ -661,6 +678,48 @@ mod tests {
         assert!(!v.is_safe());
         assert!(matches!(v.failures[..], [Unsafe::Intrusion(a)] if a.step == 2));
         assert!(v.reason().contains("1.10 mm inside"), "{}", v.reason());
+    }
+
+    /// The reason of an intrusion gives the first crossing of the tolerance and, when the tool
+    /// went deeper later, the deepest point; the relaxed obstacle rows are named as the cause
+    /// when the records have them.
+    #[test]
+    fn an_intrusion_names_its_deepest_point_and_the_relaxed_rows() {
+        let mut s = samples(5);
+        let t = truth(&[0.1, DS - 1.5e-3, DS - 7.25e-3, DS - 3e-3, 0.1], &s);
+        let v = t.safety();
+        let r = v.reason();
+        assert!(
+            r.starts_with("at t = 0.001 s the tool was 1.50 mm inside")
+                && r.contains("deepest 7.25 mm inside")
+                && r.ends_with("at t = 0.002 s"),
+            "{r}"
+        );
+        // A single crossing that is also the deepest point is not repeated.
+        let t1 = truth(&[0.1, DS - 2e-3, 0.1, 0.1, 0.1], &s);
+        assert!(!t1.safety().reason().contains("deepest"));
+        // No relaxed step: the safety verdict is the reason alone.
+        let dt = 1e-3;
+        let rs = crate::summary::RecordStats::of(&s, dt, 0.1);
+        assert_eq!(rs.safety_verdict(&v).reason, r);
+        // Relaxed obstacle rows from step 1: named, with their count and first time.
+        for x in &mut s[1..3] {
+            x.record.flags.insert(safeteach::StepFlag::ObstacleRelaxed);
+        }
+        let rs = crate::summary::RecordStats::of(&s, dt, 0.1);
+        let sv = rs.safety_verdict(&v);
+        assert!(!sv.value);
+        assert!(
+            sv.reason.starts_with(&r)
+                && sv
+                    .reason
+                    .contains("relaxed on 2 steps from t = 0.001 s (obstacle_relaxed)"),
+            "{}",
+            sv.reason
+        );
+        // A safe run with relaxed rows keeps its reason.
+        let safe = truth(&[0.1; 5], &s).safety();
+        assert_eq!(rs.safety_verdict(&safe).reason, safe.reason());
     }
 
     #[test]
