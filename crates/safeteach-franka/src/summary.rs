@@ -779,10 +779,17 @@ mod tests {
                 ));
             }
             if let Some((k, count)) = flagged(StepFlag::TankLimit) {
-                reasons.push(format!(
-                    "the tank could not pay for the step's booking: first tank_limit at t = \
-                     {:.3} s ({count} steps)",
-                    s[k].record.time
+                let held = s
+                    .iter()
+                    .filter(|x| {
+                        x.record.flags.contains(StepFlag::TankLimit)
+                            && x.record.flags.contains(StepFlag::TorqueLimitActive)
+                    })
+                    .count();
+                reasons.push(safeteach_sim::summary::tank_limit_reason(
+                    s[k].record.time,
+                    count,
+                    held,
                 ));
             }
             if reasons.is_empty() {

@@ -324,6 +324,25 @@ pub fn passivity(s: &[Sample], delta: f64) -> Verdict {
     p.verdict()
 }
 
+/// The passivity verdict's reason for `count` steps flagged `tank_limit` from `t` (s), `held`
+/// of them with a torque or torque-rate row active: there the command was held at the arm's
+/// limits, and the tank is charged for what the limits took from the impedance (docs/findings.md,
+/// "Saturation at the stretched-arm singularity").
+pub fn tank_limit_reason(t: f64, count: usize, held: usize) -> String {
+    let held = match held {
+        0 => String::new(),
+        h => format!(
+            "; on {h} of them a torque or torque-rate row was active (torque_limit_active): the \
+             command was held at the arm's limits, and the tank pays for what they take from \
+             the impedance"
+        ),
+    };
+    format!(
+        "the tank could not pay for the step's booking: first tank_limit at t = {t:.3} s \
+         ({count} steps{held})"
+    )
+}
+
 /// [`active_intervals`] one step at a time.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActiveIntervals {
@@ -370,6 +389,8 @@ pub struct Passivity {
     below: Option<(f64, f64)>,
     /// The first step flagged `tank_limit` (its time) and how many were.
     tank_limit: (Option<f64>, usize),
+    /// Of those, the steps on which a torque or torque-rate row was active.
+    tank_limit_at_torque_limits: usize,
     /// Steps flagged `decomposition_failed`.
     decomposition_failed: usize,
 }
@@ -383,6 +404,7 @@ impl Passivity {
             tank_min: (f64::INFINITY, None),
             below: None,
             tank_limit: (None, 0),
+            tank_limit_at_torque_limits: 0,
             decomposition_failed: 0,
         }
     }
@@ -399,6 +421,8 @@ impl Passivity {
         if r.flags.contains(StepFlag::TankLimit) {
             self.tank_limit.0.get_or_insert(r.time);
             self.tank_limit.1 += 1;
+            self.tank_limit_at_torque_limits +=
+                usize::from(r.flags.contains(StepFlag::TorqueLimitActive));
         }
         if r.flags.contains(StepFlag::DecompositionFailed) {
             self.decomposition_failed += 1;
@@ -415,9 +439,10 @@ impl Passivity {
             ));
         }
         if let (Some(t), count) = self.tank_limit {
-            reasons.push(format!(
-                "the tank could not pay for the step's booking: first tank_limit at t = {t:.3} s \
-                 ({count} steps)"
+            reasons.push(tank_limit_reason(
+                t,
+                count,
+                self.tank_limit_at_torque_limits,
             ));
         }
         if !reasons.is_empty() {
@@ -855,7 +880,26 @@ target = { obstacle = 0 }
         assert!(!v.passive.value);
         let r = &v.passive.reason;
         assert!(r.contains("tank_limit at t = 0.200 s"), "{r}");
+        assert!(!r.contains("torque_limit_active"), "{r}");
         assert!(!v.verdicts_hold());
+        // Two more tank_limit steps, one of them (and step 200) at the torque limits: counted.
+        for k in [201, 202] {
+            sim.guided.samples[k]
+                .record
+                .flags
+                .insert(StepFlag::TankLimit);
+        }
+        for k in [200, 202] {
+            sim.guided.samples[k]
+                .record
+                .flags
+                .insert(StepFlag::TorqueLimitActive);
+        }
+        let r = summary(&sim, &sc).passive.reason;
+        assert!(
+            r.contains("(3 steps; on 2 of them a torque or torque-rate row was active"),
+            "{r}"
+        );
     }
 
     /// Every key of a serialised summary, as `a.b` paths (array elements as `a[]`).
