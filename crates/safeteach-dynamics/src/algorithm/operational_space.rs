@@ -155,8 +155,9 @@ pub fn operational_space<const N: usize>(
         if full {
             // Khatib's μ: C_ξ = Λ (J M⁻¹ C − J̇) J̄, the task-space Coriolis matrix of a
             // redundant arm for the joint velocity J̄ ξ̇ (no null-space motion).
-            let minv_c = li.tr_mul(&(li * data.coriolis));
-            data.cxi = data.mxi * (data.jacobian * minv_c - data.jdot) * jbar;
+            // J M⁻¹ C = (M⁻¹Jᵀ)ᵀ C: one 6 × N × N product with the M⁻¹Jᵀ at hand instead of
+            // forming M⁻¹ C (two N × N × N products) and multiplying it by J.
+            data.cxi = data.mxi * (minv_jt.tr_mul(&data.coriolis) - data.jdot) * jbar;
         } else {
             data.cxi.fill(0.0);
         }
