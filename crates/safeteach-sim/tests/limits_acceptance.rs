@@ -293,3 +293,59 @@ fn an_estimate_error_inside_the_declared_bound_stays_passive() {
     let (sc, r) = estimate_error();
     assert_acceptance("estimate error", &sc, &r, true, true);
 }
+
+/// The robustness sweep's draw 12239719193976575185 (a per-joint bias inside the declared
+/// 0.5 Nm): as drawn, the barrier brakes against the bias's phantom push from 13 cm out and the
+/// directly booked correction empties the tank (docs/findings.md, "A bias of the estimate and the
+/// tank"); with the estimate tared over the first 0.5 s (`scenarios/egg_robustness_tare.toml`)
+/// the same draw is safe, within every limit and passive, and the tool comes as close as with
+/// an exact estimate (within 2 mm of the untared draw without its bias and noise).
+#[test]
+fn a_tared_estimate_error_inside_the_declared_bound_stays_passive() {
+    use safeteach_sim::scenario::ScenarioFile;
+    use safeteach_sim::sweep::draw;
+    let seed = 12_239_719_193_976_575_185;
+    let drawn = |text: &str, name: &str| {
+        let file: ScenarioFile = toml::from_str(text).unwrap();
+        let sc = Scenario::resolve(draw(&file, seed).unwrap(), name, None).unwrap();
+        let r = common::run_untimed(&sc);
+        (sc, r)
+    };
+    let robust = include_str!("../../../scenarios/egg_robustness.toml");
+    let tared = include_str!("../../../scenarios/egg_robustness_tare.toml");
+    let (sc0, r0) = drawn(robust, "untared");
+    let v0 = passivity(&r0.samples, sc0.file.controller.tank.lower_bound);
+    assert!(
+        !v0.value,
+        "the untared draw no longer shows the problem: {}",
+        v0.reason
+    );
+    let (sc, r) = drawn(tared, "tared");
+    let (closest, _) = assert_acceptance("tared estimate error", &sc, &r, true, true);
+    assert!(
+        r.samples
+            .iter()
+            .filter(|s| s.record.flags.contains(safeteach::StepFlag::TareApplied))
+            .count()
+            == 1,
+        "the tare was not applied exactly once"
+    );
+    // The same draw with an exact estimate (its bias and noise removed).
+    let exact = robust
+        .replace(
+            "bias = { uniform = [-0.3, 0.3] }",
+            "bias = { uniform = [0.0, 0.0] }",
+        )
+        .replace(
+            "noise_std = { uniform = [0.0, 0.5] }",
+            "noise_std = { uniform = [0.0, 0.0] }",
+        );
+    let (sce, re) = drawn(&exact, "exact");
+    let (closest_exact, _) = assert_acceptance("exact estimate", &sce, &re, true, true);
+    // 2 mm: the tare leaves the noise (clamped to ±0.2 Nm) and the median's own error, which
+    // the robust margin still answers; measured 15.6 against 15.9 mm.
+    assert!(
+        (closest - closest_exact).abs() < 2e-3,
+        "tared {closest} m against exact {closest_exact} m"
+    );
+}

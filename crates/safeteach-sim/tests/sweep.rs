@@ -9,6 +9,7 @@ use safeteach_sim::sweep::{draw, run_seed, sweep, SweepOptions, SweepSpec};
 
 const ROBUSTNESS_TOML: &str = include_str!("../../../scenarios/egg_robustness.toml");
 const MISMATCH_TOML: &str = include_str!("../../../scenarios/egg_mismatch.toml");
+const TARE_TOML: &str = include_str!("../../../scenarios/egg_robustness_tare.toml");
 
 fn egg_file() -> ScenarioFile {
     Scenario::egg().expect("egg").file
@@ -105,6 +106,7 @@ fn shared_keys_draw_the_same_values_in_the_base_robustness_and_mismatch_scenario
     let base = egg_file();
     let rob: ScenarioFile = toml::from_str(ROBUSTNESS_TOML).unwrap();
     let mis: ScenarioFile = toml::from_str(MISMATCH_TOML).unwrap();
+    let tare: ScenarioFile = toml::from_str(TARE_TOML).unwrap();
     for i in 0..5 {
         let seed = run_seed(1, i);
         let (a, b, c) = (
@@ -136,6 +138,29 @@ fn shared_keys_draw_the_same_values_in_the_base_robustness_and_mismatch_scenario
         assert_eq!(b.sensors.bias, c.sensors.bias);
         assert_eq!(b.sensors.noise_std, c.sensors.noise_std);
         assert_ne!(c.plant, a.plant);
+        // The tared robustness sweep: the same draws, the controller tares the estimate, and the
+        // tared error (at most twice the noise bound) is inside the declared bound.
+        let t = draw(&tare, seed).unwrap();
+        assert_eq!(
+            (&t.obstacles, &t.operator, &t.sensors),
+            (&b.obstacles, &b.operator, &b.sensors)
+        );
+        assert!(t.controller.tare_time > 0.0 && b.controller.tare_time == 0.0);
+        let earliest_touch = t.operator.hand.as_ref().map_or(f64::INFINITY, |h| h.grasp);
+        assert!(
+            t.controller.tare_time < earliest_touch,
+            "the hand grasps during the tare"
+        );
+        for (j, d) in t
+            .controller
+            .external_torque_error
+            .values()
+            .iter()
+            .enumerate()
+            .take(6)
+        {
+            assert!(2.0 * noise <= *d, "joint {j}: 2 × {noise} > {d}");
+        }
     }
 }
 

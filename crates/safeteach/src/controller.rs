@@ -278,6 +278,8 @@ pub struct Controller<const N: usize> {
     /// The last valid reference and estimate (held when the input's are not valid).
     last_reference: Option<Reference>,
     last_tau_hat: [f64; MAX_JOINTS],
+    /// The tare of the estimate (`Settings::tare_time`).
+    tare: Tare<N>,
     unsafe_since_start: bool,
     /// The current step's stage results.
     state: StepState,
@@ -298,6 +300,7 @@ impl<const N: usize> Controller<N> {
         }
         settings.validate()?;
         settings.validate_for_dof(N)?;
+        let tare = Tare::new(&settings);
         if obstacles.len() > MAX_OBSTACLES {
             return Err(ControllerError::TooManyObstacles {
                 count: obstacles.len(),
@@ -381,6 +384,7 @@ impl<const N: usize> Controller<N> {
             prev_time: None,
             last_reference: None,
             last_tau_hat: [0.0; MAX_JOINTS],
+            tare,
             unsafe_since_start: true,
             state: StepState::new(0.0),
             timing: StepTiming::default(),
@@ -676,7 +680,10 @@ impl<const N: usize> Controller<N> {
         };
         let mut tau_hat = JointVec::<N>::from_fn(|j, _| self.last_tau_hat[j]);
         if raw.iter().all(|x| x.is_finite()) {
-            tau_hat = raw;
+            if let Some(flag) = self.tare.push(&raw) {
+                st.rec.flags.insert(flag);
+            }
+            tau_hat = raw - self.tare.offset;
         } else {
             st.rec.flags.insert(StepFlag::EstimateClamped);
         }
@@ -1481,6 +1488,75 @@ impl<const N: usize> Controller<N> {
                 flags.insert(StepFlag::DecompositionFailed);
                 direct
             }
+        }
+    }
+}
+
+/// The tare of the external-torque estimate (`Settings::tare_time`): the first `n` finite
+/// estimates are kept (in storage allocated by [`Controller::new`]), then each joint's median is
+/// the offset if every one lies within `external_torque_error`. The median, not the mean: an
+/// impulse shorter than half the window does not move it.
+#[derive(Clone, Debug)]
+struct Tare<const N: usize> {
+    /// Estimates to collect (0: off).
+    n: usize,
+    samples: Vec<JointVec<N>>,
+    scratch: Vec<f64>,
+    bound: [f64; MAX_JOINTS],
+    done: bool,
+    /// Subtracted from every estimate (zero until a tare is applied).
+    offset: JointVec<N>,
+}
+
+impl<const N: usize> Tare<N> {
+    fn new(s: &Settings) -> Self {
+        let n = if s.tare_time > 0.0 {
+            ((s.tare_time / s.dt).round() as usize).clamp(1, crate::settings::MAX_TARE_STEPS)
+        } else {
+            0
+        };
+        Tare {
+            n,
+            samples: Vec::with_capacity(n),
+            scratch: Vec::with_capacity(n),
+            bound: s.external_torque_error.values(),
+            done: n == 0,
+            offset: JointVec::zeros(),
+        }
+    }
+
+    /// Takes a finite estimate; at the last one of the window, sets the offset or rejects it
+    /// and returns the flag to raise. Allocates nothing (the storage has its capacity).
+    fn push(&mut self, raw: &JointVec<N>) -> Option<StepFlag> {
+        if self.done {
+            return None;
+        }
+        self.samples.push(*raw);
+        if self.samples.len() < self.n {
+            return None;
+        }
+        self.done = true;
+        let mut median = JointVec::<N>::zeros();
+        for j in 0..N {
+            self.scratch.clear();
+            self.scratch.extend(self.samples.iter().map(|x| x[j]));
+            let k = self.scratch.len() / 2;
+            let (_, hi, _) = self.scratch.select_nth_unstable_by(k, f64::total_cmp);
+            let hi = *hi;
+            median[j] = if self.scratch.len().is_multiple_of(2) {
+                let lo = self.scratch[..k]
+                    .iter()
+                    .fold(f64::NEG_INFINITY, |m, x| m.max(*x));
+                0.5 * (lo + hi)
+            } else {
+                hi
+            };
+        }
+        if (0..N).all(|j| median[j].abs() <= self.bound[j]) {
+            self.offset = median;
+            Some(StepFlag::TareApplied)
+        } else {
+            Some(StepFlag::TareRejected)
         }
     }
 }

@@ -291,6 +291,15 @@ pub struct Settings {
     /// 0 charges the margin everywhere. Not written when it is the default.
     #[serde(skip_serializing_if = "is_default_robust_gamma")]
     pub robust_gamma: f64,
+    /// Tares the external-torque estimate at the start (s; 0, the default, is off): the
+    /// per-joint median of `τ̂_ext` over the first `tare_time` of steps is taken as the
+    /// estimate's offset and subtracted from then on, if every joint's lies within
+    /// `external_torque_error` (flag `tare_applied`; else nothing is subtracted, flag
+    /// `tare_rejected`). Nobody may touch the arm during that time. The declared
+    /// `external_torque_error` must then bound the tared estimate's error (`docs/math.md`,
+    /// "Taring the estimate"). At most [`MAX_TARE_STEPS`] steps. Not written when 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub tare_time: f64,
     /// The null-space posture impedance of a redundant arm (7 joints; unused with 6). Not
     /// written when it is the default.
     #[serde(skip_serializing_if = "NullspaceSettings::is_default")]
@@ -364,6 +373,14 @@ impl NullspaceSettings {
     }
 }
 
+/// The longest tare (steps): `tare_time / dt` may not exceed it (10 s at 1 kHz would be 10⁴;
+/// a second is plenty, and the controller holds this many samples).
+pub const MAX_TARE_STEPS: usize = 2000;
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 /// The default `robust_gamma` (1/s): the joint velocity rows' `γ_v`, well inside the 1 ms
 /// period's stable range (`λ dt = 0.05`).
 pub const DEFAULT_ROBUST_GAMMA: f64 = 50.0;
@@ -397,6 +414,7 @@ impl Default for Settings {
             max_reference_speed: [3.4, 5.0],
             external_torque_error: PerJoint::All(0.0),
             robust_gamma: DEFAULT_ROBUST_GAMMA,
+            tare_time: 0.0,
             nullspace: NullspaceSettings::default(),
         }
     }
@@ -523,6 +541,32 @@ impl Settings {
                 self.robust_gamma,
                 "must be finite and ≥ 0 (1/s)",
             ));
+        }
+        if !(self.tare_time.is_finite() && self.tare_time >= 0.0) {
+            return Err(invalid(
+                "tare_time",
+                self.tare_time,
+                "must be finite and ≥ 0 (s; 0 is off)",
+            ));
+        }
+        if self.tare_time > 0.0 {
+            if (self.tare_time / self.dt).round() as usize > MAX_TARE_STEPS {
+                return Err(invalid(
+                    "tare_time",
+                    self.tare_time,
+                    &format!(
+                        "is more than {MAX_TARE_STEPS} control periods of dt = {} s",
+                        self.dt
+                    ),
+                ));
+            }
+            if self.external_torque_error.given().iter().all(|v| *v == 0.0) {
+                return Err(invalid(
+                    "tare_time",
+                    self.tare_time,
+                    "needs external_torque_error > 0: a tare is accepted only within that bound",
+                ));
+            }
         }
         self.nullspace.validate()?;
         if !(self.max_jacobian_condition.is_finite() && self.max_jacobian_condition > 1.0) {

@@ -148,11 +148,17 @@ pub enum StepFlag {
     /// The last clamp of the command to the torque-rate and effort limits changed it by more
     /// than rounding (only when the QP's hard rows could not hold).
     TorqueClamped,
+    /// The tare of the external-torque estimate (`tare_time`) ended in this step and is
+    /// subtracted from now on.
+    TareApplied,
+    /// The tare ended in this step with an offset beyond `external_torque_error` on some joint
+    /// (someone touched the arm, or the bound is wrong): nothing is subtracted.
+    TareRejected,
 }
 
 impl StepFlag {
     /// Every flag, in declaration order (the order of [`StepFlags`]' `Display`).
-    pub const ALL: [StepFlag; 21] = [
+    pub const ALL: [StepFlag; 23] = [
         StepFlag::AtBoundary,
         StepFlag::Unsafe,
         StepFlag::QpInfeasible,
@@ -174,6 +180,8 @@ impl StepFlag {
         StepFlag::ReferenceHeld,
         StepFlag::EstimateClamped,
         StepFlag::TorqueClamped,
+        StepFlag::TareApplied,
+        StepFlag::TareRejected,
     ];
 
     /// The flag's name in logs, e.g. `at_boundary`.
@@ -200,6 +208,8 @@ impl StepFlag {
             StepFlag::ReferenceHeld => "reference_held",
             StepFlag::EstimateClamped => "estimate_clamped",
             StepFlag::TorqueClamped => "torque_clamped",
+            StepFlag::TareApplied => "tare_applied",
+            StepFlag::TareRejected => "tare_rejected",
         }
     }
 
