@@ -338,6 +338,12 @@ pub fn run(
     })
 }
 
+/// A change of the command by `limit_rate` smaller than this (Nm) is its arithmetic's rounding
+/// (it recomputes a command within the limit as `last + (command − last)`: changes of 1e-22 to
+/// 1e-18 Nm were logged as rate limiting on franka-sim), not a limit at work; the controller's
+/// own clamp uses the same threshold (`torque_clamped`).
+const RATE_LIMITED_NM: f64 = 1e-9;
+
 /// Why the callback ended the motion.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum FinishedBy {
@@ -376,6 +382,11 @@ impl Callback {
             }
         }
         let reference = self.source.at(time);
+        if let Law::Controller(c) = &mut self.law {
+            // The torque-rate rows start from what the robot last received (`tau_J_d`), which
+            // its own rate check uses: after a lost or late packet it is not our last command.
+            let _ = c.set_previous_command(&jv(&state.tau_J_d));
+        }
         let out = self.law.step(
             time,
             &jv(&state.q),
@@ -411,7 +422,10 @@ impl Callback {
             tau_sent: sent,
             tau_nominal: out.tau_nominal.into(),
             reference_position: reference.position.into(),
-            rate_limited: sent != command,
+            rate_limited: sent
+                .iter()
+                .zip(&command)
+                .any(|(s, c)| (s - c).abs() > RATE_LIMITED_NM),
             tool_position,
             tool_orientation_xyzw,
             success_rate: state.control_command_success_rate,

@@ -531,6 +531,27 @@ impl<const N: usize> Controller<N> {
         Ok(())
     }
 
+    /// The command without gravity that the robot last received (Nm; a Franka's `tau_J_d`),
+    /// for the torque-rate rows of the next [`Controller::step`]: the robot checks the rate
+    /// against what it received (libfranka's `limit_rate`, the `controller_torque_discontinuity`
+    /// reflex), which after a lost or late packet is not this controller's last output. Call it
+    /// before every step on a robot; without it the rows start from the last output. Refused,
+    /// leaving the rows' start as it was, for a non-finite value. Allocates nothing.
+    pub fn set_previous_command(
+        &mut self,
+        tau_without_gravity: &JointVec<N>,
+    ) -> Result<(), ControllerError> {
+        if let Some(j) = (0..N).find(|&j| !tau_without_gravity[j].is_finite()) {
+            return Err(ControllerError::InvalidSetting {
+                field: format!("previous command[{j}]"),
+                value: format!("{}", tau_without_gravity[j]),
+                reason: "the last command the robot received must be finite (Nm)".into(),
+            });
+        }
+        self.prev_tau_ng = Some(*tau_without_gravity);
+        Ok(())
+    }
+
     /// Obstacle `index`'s velocity (m/s), as last set by [`Controller::set_obstacle`].
     pub fn obstacle_velocity(&self, index: usize) -> Option<Vector3<f64>> {
         (index < self.obstacles.len()).then(|| self.obstacle_velocity[index])

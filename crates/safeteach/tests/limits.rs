@@ -1152,3 +1152,53 @@ fn every_hard_row_and_every_feasible_safety_row_holds() {
         "{seen:?}"
     );
 }
+
+/// The torque-rate rows start from the command the robot last received when it is given
+/// (`set_previous_command`, a Franka's `tau_J_d`), not from the controller's own last output:
+/// after a lost packet the next command moves at most `τ̇_max dt` from what the robot has.
+#[test]
+fn the_rate_rows_start_from_the_command_the_robot_received() {
+    let m = model();
+    let input = |t: f64| StepInput {
+        time: t,
+        q: q0(),
+        qd: JointVec::zeros(),
+        external: ExternalEstimate::JointTorque(JointVec::zeros()),
+        reference: hold_start(),
+    };
+    let step_max = Settings::default().torque_rate_limit * Settings::default().dt; // 1 Nm
+                                                                                   // Rounding of the QP's rows (relative 1e-12 of torques of tens of Nm).
+    let tol = 1e-9;
+    let mut own = Controller::new(m.clone(), Settings::default(), &[]).unwrap();
+    let mut told = Controller::new(m.clone(), Settings::default(), &[]).unwrap();
+    let first = own.step(&input(0.0)).tau_without_gravity;
+    assert_eq!(told.step(&input(0.0)).tau_without_gravity, first);
+    // The robot did not get `first`: it still applies `first` + 3 Nm on joint 2 (say).
+    let mut received = first;
+    received[1] += 3.0;
+    told.set_previous_command(&received).unwrap();
+    let (a, b) = (
+        own.step(&input(1e-3)).tau_without_gravity,
+        told.step(&input(1e-3)).tau_without_gravity,
+    );
+    for j in 0..6 {
+        assert!((a[j] - first[j]).abs() <= step_max + tol, "own, joint {j}");
+        assert!(
+            (b[j] - received[j]).abs() <= step_max + tol,
+            "told, joint {j}"
+        );
+    }
+    // Held at the start pose, the command stays near `first`: from `received` it can come back
+    // by at most 1 Nm, so joint 2 is at least 2 Nm above it.
+    assert!(
+        b[1] >= first[1] + 3.0 - step_max - tol,
+        "{} {}",
+        b[1],
+        first[1]
+    );
+    // A non-finite value is refused, naming the joint, and changes nothing.
+    let mut bad = received;
+    bad[2] = f64::NAN;
+    let e = told.set_previous_command(&bad).unwrap_err();
+    assert!(e.to_string().contains("previous command[2]"), "{e}");
+}
