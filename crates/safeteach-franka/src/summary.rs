@@ -13,10 +13,7 @@ use nalgebra::Vector3;
 use safeteach::barrier::shape::signed_distance;
 use safeteach::{Obstacle, Settings, MAX_OBSTACLES};
 use safeteach_sim::figures::{write_figures, FigureData};
-use safeteach_sim::summary::{
-    obstacle_summaries, MinMargin, Percentiles as SimPercentiles, ScenarioInfo, Summary,
-    TwinSummary, Verdict,
-};
+use safeteach_sim::summary::{Percentiles as SimPercentiles, RunParts, Summary, Verdict};
 use safeteach_sim::truth::StepAt;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -162,9 +159,7 @@ pub struct SessionFacts<'a> {
 /// simulator's plant failure (at the last logged cycle).
 pub fn run_summary(stats: &WriterStats, f: &SessionFacts<'_>) -> Summary {
     let settings: &Settings = &f.scenario.file.controller;
-    let dt = settings.dt;
     let n = stats.rows;
-    let bodies = vec!["tool".to_string()];
     let failure = match (f.error, stats.last_time) {
         (Some(_), Some(time_s)) if n > 0 => Some(StepAt {
             step: n - 1,
@@ -173,69 +168,32 @@ pub fn run_summary(stats: &WriterStats, f: &SessionFacts<'_>) -> Summary {
         _ => None,
     };
     let truth = stats.truth.clone().finish(failure, n);
-    let safety = truth.safety();
     let rs = &stats.records;
-    let statuses_seen = if stats.controller {
-        rs.statuses_seen()
-    } else {
-        [("joint_damping".to_string(), n)]
-            .into_iter()
-            .filter(|_| n > 0)
-            .collect()
-    };
-    let obstacles = obstacle_summaries(f.obstacles, &truth);
-    let file = &f.scenario.file;
-    Summary {
-        name: file.name.clone(),
-        scenario: ScenarioInfo {
-            name: file.name.clone(),
-            source: f.scenario.source.clone(),
-            description: file.description.clone(),
-        },
-        form: settings.form,
-        seed: file.seed,
-        dt_s: dt,
+    let mut summary = Summary::of_run(RunParts {
+        file: &f.scenario.file,
+        source: &f.scenario.source,
+        settings,
+        obstacles: f.obstacles,
+        truth: &truth,
+        records: rs,
         steps: n,
-        duration_s: n as f64 * dt,
-        obstacles,
-        min_h: truth.min_h.and_then(|b| finite(b.h)),
-        min_h_time_s: truth.min_h.and_then(|b| finite(b.time_s)),
-        closest: MinMargin::of(truth.closest, &bodies),
-        active_intervals: rs.active_intervals(),
-        active_steps: rs.active_steps,
-        active_time_s: rs.active_steps as f64 * dt,
-        stiffness: rs.stiffness([
-            settings.stiffness[0],
-            settings.stiffness[1],
-            settings.stiffness[2],
-        ]),
-        min_tank_energy: rs.min_tank_energy(),
-        delta: settings.tank.lower_bound,
-        max_abs_tau: rs.max_abs_tau(),
-        max_abs_tau_rate: rs.max_abs_tau_rate(),
-        effort_limit_exceeded_steps: rs.effort_limit_steps,
         qp_time_ns: SimPercentiles::of(stats.qp_ns.iter().copied().collect()),
         step_time_ns: SimPercentiles::of(stats.callback_ns.iter().copied().collect()),
-        flags_seen: rs.flags_seen(),
-        statuses_seen,
         k_c: f.k_c.and_then(finite),
         wall_s: f.wall_s,
-        plant_failure_time_s: truth.plant_failure.and_then(|p| finite(p.time_s)),
-        unguided: TwinSummary {
-            closest: MinMargin::default(),
-            min_h: None,
-            active_time_s: 0.0,
-        },
-        safe: rs.safety_verdict(&safety),
-        passive: if stats.controller {
-            rs.passivity.verdict()
-        } else {
-            Verdict {
-                value: false,
-                reason: "the plumbing law (joint damping) has no energy tank".into(),
-            }
-        },
+    });
+    if !stats.controller {
+        // The plumbing law has no controller records: its steps are one status, and no tank.
+        summary.statuses_seen = [("joint_damping".to_string(), n)]
+            .into_iter()
+            .filter(|_| n > 0)
+            .collect();
+        summary.passive = Verdict {
+            value: false,
+            reason: "the plumbing law (joint damping) has no energy tank".into(),
+        };
     }
+    summary
 }
 
 /// At most this many buckets of consecutive cycles make the figures' data
@@ -596,7 +554,9 @@ mod tests {
     use safeteach::{FaultReason, StepFlag, StepFlags, StepRecord, StepStatus, StepTiming};
     use safeteach_dynamics::{Data, JointVec};
     use safeteach_sim::run::Sample;
-    use safeteach_sim::summary::{Interval, StiffnessRange};
+    use safeteach_sim::summary::{
+        obstacle_summaries, Interval, MinMargin, ScenarioInfo, StiffnessRange, TwinSummary,
+    };
     use safeteach_sim::truth::{RunTruth, ToolState};
 
     #[test]

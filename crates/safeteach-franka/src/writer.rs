@@ -9,12 +9,11 @@ use crate::error::{io_error, TeachError};
 use crate::record::CycleRecord;
 use crate::replay;
 use nalgebra::Vector3;
-use safeteach::barrier::shape::{shape_values, signed_distance};
-use safeteach::barrier::sphere::barrier_value;
 use safeteach::{Obstacle, StepRecord, MAX_OBSTACLES};
-use safeteach_dynamics::{forward_kinematics_velocity, Data, JointVec, Model};
+use safeteach_dynamics::{Data, JointVec, Model};
+use safeteach_sim::log::{number, numbers};
 use safeteach_sim::summary::RecordStats;
-use safeteach_sim::truth::{ToolState, TruthBuilder, MAX_BODIES};
+use safeteach_sim::truth::{body_states, ToolState, TruthBuilder};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -76,46 +75,25 @@ pub struct Truth {
 }
 
 impl Truth {
-    /// The tool state at `(q, q̇)` and time `t`, as `simulate` computes it from its plant
-    /// (`safeteach_sim::truth::tool_states`, the tool as the only body): forward kinematics,
-    /// then the signed distance, the margin and `h` (31) to each obstacle where it is at `t`.
+    /// The tool state at `(q, q̇)` and time `t`, by `simulate`'s own computation
+    /// ([`body_states`], the tool as the only body) to each obstacle where it is at `t`.
     pub fn tool_state(&self, data: &mut Data<7>, q: &[f64; 7], qd: &[f64; 7], t: f64) -> ToolState {
-        forward_kinematics_velocity(
+        body_states(
             &self.model,
             data,
-            &JointVec::<7>::from(*q),
-            &JointVec::<7>::from(*qd),
-        );
-        let rho = data.o_t_ee.translation.vector;
-        let tv = data.tool_velocity;
-        let v = Vector3::new(tv[0], tv[1], tv[2]);
-        let mut st = ToolState {
-            rho,
-            v,
-            distance: [0.0; MAX_OBSTACLES],
-            margin: [0.0; MAX_OBSTACLES],
-            h: [0.0; MAX_OBSTACLES],
-            body: [0; MAX_OBSTACLES],
-            body_margin: [[0.0; MAX_OBSTACLES]; MAX_BODIES],
-        };
-        for (i, o) in self.obstacles.iter().take(MAX_OBSTACLES).enumerate() {
-            let vo = self
-                .velocities
-                .get(i)
-                .copied()
-                .unwrap_or_else(Vector3::zeros);
-            let o = o.translated(&(vo * t));
-            let rel = v - vo;
-            let sd = signed_distance(&o, &rho);
-            st.margin[i] = sd.phi;
-            st.distance[i] = sd.distance;
-            st.body_margin[0][i] = sd.phi;
-            st.h[i] = match &o {
-                Obstacle::Sphere(sp) => barrier_value(sp, self.a_br, &rho, &rel),
-                other => shape_values(other, 0.0, self.a_br, &rho, &rel).0,
-            };
-        }
-        st
+            (&JointVec::<7>::from(*q), &JointVec::<7>::from(*qd)),
+            &[],
+            self.obstacles.len(),
+            |i| {
+                let vo = self
+                    .velocities
+                    .get(i)
+                    .copied()
+                    .unwrap_or_else(Vector3::zeros);
+                (self.obstacles[i].translated(&(vo * t)), vo)
+            },
+            self.a_br,
+        )
     }
 }
 
@@ -356,26 +334,6 @@ impl WriterStats {
     }
 }
 
-/// Writes one number as `simulate`'s log does: `{}`, or `{:e}` below 1e-5 and from 1e16 in
-/// magnitude.
-fn number<W: Write>(w: &mut W, x: f64) -> std::io::Result<()> {
-    let a = x.abs();
-    if a == 0.0 || !a.is_finite() || (1e-5..1e16).contains(&a) {
-        write!(w, "{x}")
-    } else {
-        write!(w, "{x:e}")
-    }
-}
-
-/// Writes `,x` for each number.
-fn nums<W: Write>(w: &mut W, xs: &[f64]) -> std::io::Result<()> {
-    for x in xs {
-        w.write_all(b",")?;
-        number(w, *x)?;
-    }
-    Ok(())
-}
-
 fn write_row<W: Write>(
     w: &mut W,
     r: &CycleRecord,
@@ -385,27 +343,27 @@ fn write_row<W: Write>(
     let nan6 = [f64::NAN; 6];
     number(w, r.time)?;
     for v in [&r.q, &r.dq, &r.tau, &r.tau_nominal] {
-        nums(w, v)?;
+        numbers(w, v)?;
     }
-    nums(w, tool.rho.as_slice())?;
-    nums(w, tool.v.as_slice())?;
+    numbers(w, tool.rho.as_slice())?;
+    numbers(w, tool.v.as_slice())?;
     match &r.step {
         Some(s) => {
             for i in 0..obstacles {
-                nums(w, &[tool.distance[i], tool.h[i]])?;
+                numbers(w, &[tool.distance[i], tool.h[i]])?;
                 if i < s.obstacles {
-                    nums(w, &[s.b_cbf[i]])?;
-                    nums(w, s.a_cbf[i].as_slice())?;
+                    numbers(w, &[s.b_cbf[i]])?;
+                    numbers(w, s.a_cbf[i].as_slice())?;
                 } else {
-                    nums(w, &[f64::NAN; 7])?;
+                    numbers(w, &[f64::NAN; 7])?;
                 }
             }
             for v in [&s.kd, &s.u, &s.du] {
-                nums(w, v.as_slice())?;
+                numbers(w, v.as_slice())?;
             }
-            nums(w, s.k_prime.diagonal().as_slice())?;
-            nums(w, s.d_prime.diagonal().as_slice())?;
-            nums(
+            numbers(w, s.k_prime.diagonal().as_slice())?;
+            numbers(w, s.d_prime.diagonal().as_slice())?;
+            numbers(
                 w,
                 &[
                     s.stiffness_share,
@@ -420,7 +378,7 @@ fn write_row<W: Write>(
                     s.lyapunov_h,
                 ],
             )?;
-            nums(w, s.fext_hat.as_slice())?;
+            numbers(w, s.fext_hat.as_slice())?;
             write!(
                 w,
                 ",{},{},{}",
@@ -431,25 +389,25 @@ fn write_row<W: Write>(
         }
         None => {
             for i in 0..obstacles {
-                nums(w, &[tool.distance[i], tool.h[i]])?;
-                nums(w, &[f64::NAN; 7])?;
+                numbers(w, &[tool.distance[i], tool.h[i]])?;
+                numbers(w, &[f64::NAN; 7])?;
             }
             for _ in 0..5 {
-                nums(w, &nan6)?;
+                numbers(w, &nan6)?;
             }
-            nums(w, &[f64::NAN; 10])?;
-            nums(w, &nan6)?;
+            numbers(w, &[f64::NAN; 10])?;
+            numbers(w, &nan6)?;
             write!(w, ",0,joint_damping,")?;
         }
     }
     write!(w, ",{},{}", r.qp_ns, r.callback_ns)?;
     for v in [&r.tau_command, &r.tau_sent, &r.tau_ext] {
-        nums(w, v)?;
+        numbers(w, v)?;
     }
     write!(w, ",{}", u8::from(r.rate_limited))?;
-    nums(w, &[r.success_rate])?;
+    numbers(w, &[r.success_rate])?;
     write!(w, ",{}", r.robot_time_ms)?;
-    nums(w, &r.reference_position)?;
+    numbers(w, &r.reference_position)?;
     writeln!(w)
 }
 

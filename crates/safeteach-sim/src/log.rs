@@ -74,7 +74,7 @@ pub fn write_log_csv(path: &Path, sim: &Simulation) -> Result<(), OutputError> {
 /// Writes one number as the shortest text that reads back to the same `f64`: `{}` (plain
 /// decimal) for `0` and magnitudes in `[1e-5, 1e16)`, `{:e}` (e.g. `8.6e-23`) outside, where the
 /// plain form would spell out dozens of zeros.
-fn number<W: Write>(w: &mut W, x: f64) -> std::io::Result<()> {
+pub fn number<W: Write>(w: &mut W, x: f64) -> std::io::Result<()> {
     let a = x.abs();
     if a == 0.0 || !a.is_finite() || (1e-5..1e16).contains(&a) {
         write!(w, "{x}")
@@ -83,8 +83,8 @@ fn number<W: Write>(w: &mut W, x: f64) -> std::io::Result<()> {
     }
 }
 
-/// Writes `,x` for each number.
-fn f<W: Write>(w: &mut W, xs: &[f64]) -> std::io::Result<()> {
+/// Writes `,x` for each number (each as [`number`]).
+pub fn numbers<W: Write>(w: &mut W, xs: &[f64]) -> std::io::Result<()> {
     for x in xs {
         w.write_all(b",")?;
         number(w, *x)?;
@@ -104,30 +104,30 @@ fn write_log<W: Write>(w: &mut W, sim: &Simulation) -> std::io::Result<()> {
         let twin = sim.unguided.samples.get(k);
         let twin_tool = sim.unguided_tool.get(k);
         number(w, r.time)?;
-        f(w, &s.q[..dof])?;
-        f(w, &s.qd[..dof])?;
-        f(w, &s.tau[..dof])?;
-        f(w, twin.map_or(&nan_joints[..dof], |t| &t.tau[..dof]))?;
-        f(w, &s.tau_nominal[..dof])?;
-        f(w, tool.rho.as_slice())?;
-        f(w, twin_tool.map_or(&nan3[..], |t| t.rho.as_slice()))?;
-        f(w, tool.v.as_slice())?;
+        numbers(w, &s.q[..dof])?;
+        numbers(w, &s.qd[..dof])?;
+        numbers(w, &s.tau[..dof])?;
+        numbers(w, twin.map_or(&nan_joints[..dof], |t| &t.tau[..dof]))?;
+        numbers(w, &s.tau_nominal[..dof])?;
+        numbers(w, tool.rho.as_slice())?;
+        numbers(w, twin_tool.map_or(&nan3[..], |t| t.rho.as_slice()))?;
+        numbers(w, tool.v.as_slice())?;
         for i in 0..m {
-            f(w, &[tool.distance[i], tool.h[i]])?;
+            numbers(w, &[tool.distance[i], tool.h[i]])?;
             if i < r.obstacles {
-                f(w, &[r.b_cbf[i]])?;
-                f(w, r.a_cbf[i].as_slice())?;
+                numbers(w, &[r.b_cbf[i]])?;
+                numbers(w, r.a_cbf[i].as_slice())?;
             } else {
-                f(w, &[f64::NAN])?;
-                f(w, &nan6)?;
+                numbers(w, &[f64::NAN])?;
+                numbers(w, &nan6)?;
             }
         }
-        f(w, r.kd.as_slice())?;
-        f(w, r.u.as_slice())?;
-        f(w, r.du.as_slice())?;
-        f(w, r.k_prime.diagonal().as_slice())?;
-        f(w, r.d_prime.diagonal().as_slice())?;
-        f(
+        numbers(w, r.kd.as_slice())?;
+        numbers(w, r.u.as_slice())?;
+        numbers(w, r.du.as_slice())?;
+        numbers(w, r.k_prime.diagonal().as_slice())?;
+        numbers(w, r.d_prime.diagonal().as_slice())?;
+        numbers(
             w,
             &[
                 r.stiffness_share,
@@ -139,11 +139,11 @@ fn write_log<W: Write>(w: &mut W, sim: &Simulation) -> std::io::Result<()> {
             ],
         )?;
         if dof > 6 {
-            f(w, &[r.p_nullspace])?;
+            numbers(w, &[r.p_nullspace])?;
         }
-        f(w, &[r.alpha, r.lyapunov_v, r.lyapunov_h])?;
-        f(w, s.fext.as_slice())?;
-        f(w, r.fext_hat.as_slice())?;
+        numbers(w, &[r.alpha, r.lyapunov_v, r.lyapunov_h])?;
+        numbers(w, s.fext.as_slice())?;
+        numbers(w, r.fext_hat.as_slice())?;
         writeln!(
             w,
             ",{},{},{},{},{}",

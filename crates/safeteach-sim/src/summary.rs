@@ -680,7 +680,6 @@ pub fn obstacle_summaries(obstacles: &[Obstacle], truth: &RunTruth) -> Vec<Obsta
 pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
     let s = &sim.guided.samples;
     let dt = sim.settings.dt;
-    let n = s.len();
     let expected = expected_steps(scenario);
     let truth = RunTruth::from_tools(
         &sim.guided_tool,
@@ -699,57 +698,112 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         expected,
     );
     let rs = RecordStats::of(s, dt, sim.settings.tank.lower_bound);
-    let safety = truth.safety();
-    let obstacles = obstacle_summaries(&sim.obstacles, &truth);
-    Summary {
-        name: scenario.file.name.clone(),
-        scenario: ScenarioInfo {
-            name: scenario.file.name.clone(),
-            source: scenario.source.clone(),
-            description: scenario.file.description.clone(),
-        },
-        form: sim.form(),
-        seed: scenario.file.seed,
-        dt_s: dt,
-        steps: n,
-        duration_s: n as f64 * dt,
-        obstacles,
-        min_h: truth.min_h.and_then(|b| finite(b.h)),
-        min_h_time_s: truth.min_h.and_then(|b| finite(b.time_s)),
-        closest: MinMargin::of(truth.closest, &truth.bodies),
-        active_intervals: rs.active_intervals(),
-        active_steps: rs.active_steps,
-        active_time_s: rs.active_steps as f64 * dt,
-        stiffness: rs.stiffness([
-            sim.settings.stiffness[0],
-            sim.settings.stiffness[1],
-            sim.settings.stiffness[2],
-        ]),
-        min_tank_energy: rs.min_tank_energy(),
-        delta: sim.settings.tank.lower_bound,
-        max_abs_tau: rs.max_abs_tau(),
-        max_abs_tau_rate: rs.max_abs_tau_rate(),
-        effort_limit_exceeded_steps: rs.effort_limit_steps,
+    let mut summary = Summary::of_run(RunParts {
+        file: &scenario.file,
+        source: &scenario.source,
+        settings: &sim.settings,
+        obstacles: &sim.obstacles,
+        truth: &truth,
+        records: &rs,
+        steps: s.len(),
         qp_time_ns: Percentiles::of(s.iter().map(|x| x.timing.qp_ns).collect()),
         step_time_ns: Percentiles::of(s.iter().map(|x| x.step_ns).collect()),
-        flags_seen: rs.flags_seen(),
-        statuses_seen: rs.statuses_seen(),
         k_c: finite(sim.guided.k_c),
         wall_s: sim.wall_s,
-        plant_failure_time_s: truth.plant_failure.and_then(|p| finite(p.time_s)),
-        unguided: TwinSummary {
-            closest: MinMargin::of(twin.closest, &twin.bodies),
-            min_h: twin.min_h.and_then(|b| finite(b.h)),
-            active_time_s: sim
-                .unguided
-                .samples
-                .iter()
-                .filter(|x| x.record.active())
-                .count() as f64
-                * dt,
-        },
-        safe: rs.safety_verdict(&safety),
-        passive: rs.passivity.verdict(),
+    });
+    summary.unguided = TwinSummary {
+        closest: MinMargin::of(twin.closest, &twin.bodies),
+        min_h: twin.min_h.and_then(|b| finite(b.h)),
+        active_time_s: sim
+            .unguided
+            .samples
+            .iter()
+            .filter(|x| x.record.active())
+            .count() as f64
+            * dt,
+    };
+    summary
+}
+
+/// What a run's [`Summary`] is made of, whoever ran it (`simulate`, or `teach` on a robot):
+/// the scenario and the controller's settings, the obstacles, the ground truth and the records'
+/// statistics of its steps, and its timings.
+pub struct RunParts<'a> {
+    /// The scenario file run.
+    pub file: &'a crate::scenario::ScenarioFile,
+    /// Where it was read from (or `built-in …`).
+    pub source: &'a str,
+    /// The controller's settings.
+    pub settings: &'a safeteach::Settings,
+    /// The obstacles at t = 0.
+    pub obstacles: &'a [Obstacle],
+    /// The ground truth of the steps.
+    pub truth: &'a RunTruth,
+    /// The statistics of the controller's records.
+    pub records: &'a RecordStats,
+    /// Steps run.
+    pub steps: usize,
+    /// The QP's wall times (ns).
+    pub qp_time_ns: Percentiles,
+    /// The step's (or the robot's callback's) wall times (ns).
+    pub step_time_ns: Percentiles,
+    /// `k_C` of the tank's initial energy, if it is finite.
+    pub k_c: Option<f64>,
+    /// Wall time of the run (s).
+    pub wall_s: f64,
+}
+
+impl Summary {
+    /// The summary of a run from its parts, without a twin (`unguided` is empty): the safety
+    /// verdict from the truth and the records ([`RecordStats::safety_verdict`]), the passivity
+    /// verdict from the records.
+    pub fn of_run(p: RunParts<'_>) -> Summary {
+        let (file, settings, truth, rs) = (p.file, p.settings, p.truth, p.records);
+        let dt = settings.dt;
+        Summary {
+            name: file.name.clone(),
+            scenario: ScenarioInfo {
+                name: file.name.clone(),
+                source: p.source.to_string(),
+                description: file.description.clone(),
+            },
+            form: settings.form,
+            seed: file.seed,
+            dt_s: dt,
+            steps: p.steps,
+            duration_s: p.steps as f64 * dt,
+            obstacles: obstacle_summaries(p.obstacles, truth),
+            min_h: truth.min_h.and_then(|b| finite(b.h)),
+            min_h_time_s: truth.min_h.and_then(|b| finite(b.time_s)),
+            closest: MinMargin::of(truth.closest, &truth.bodies),
+            active_intervals: rs.active_intervals(),
+            active_steps: rs.active_steps,
+            active_time_s: rs.active_steps as f64 * dt,
+            stiffness: rs.stiffness([
+                settings.stiffness[0],
+                settings.stiffness[1],
+                settings.stiffness[2],
+            ]),
+            min_tank_energy: rs.min_tank_energy(),
+            delta: settings.tank.lower_bound,
+            max_abs_tau: rs.max_abs_tau(),
+            max_abs_tau_rate: rs.max_abs_tau_rate(),
+            effort_limit_exceeded_steps: rs.effort_limit_steps,
+            qp_time_ns: p.qp_time_ns,
+            step_time_ns: p.step_time_ns,
+            flags_seen: rs.flags_seen(),
+            statuses_seen: rs.statuses_seen(),
+            k_c: p.k_c,
+            wall_s: p.wall_s,
+            plant_failure_time_s: truth.plant_failure.and_then(|x| finite(x.time_s)),
+            unguided: TwinSummary {
+                closest: MinMargin::default(),
+                min_h: None,
+                active_time_s: 0.0,
+            },
+            safe: rs.safety_verdict(&truth.safety()),
+            passive: rs.passivity.verdict(),
+        }
     }
 }
 

@@ -90,55 +90,89 @@ fn tool_states_of<const N: usize>(
             Some((f, Vector3::from(p.offset), p.radius))
         })
         .collect();
+    let m = scenario.obstacles.len().min(MAX_OBSTACLES);
     samples
         .iter()
         .map(|s| {
-            let (q, qd) = (joint_vec::<N>(&s.q), joint_vec::<N>(&s.qd));
-            forward_kinematics_velocity(model, &mut data, &q, &qd);
-            let rho = data.o_t_ee.translation.vector;
-            let tv = data.tool_velocity;
-            let v = Vector3::new(tv[0], tv[1], tv[2]);
-            let mut st = ToolState {
-                rho,
-                v,
-                distance: [0.0; MAX_OBSTACLES],
-                margin: [0.0; MAX_OBSTACLES],
-                h: [0.0; MAX_OBSTACLES],
-                body: [0; MAX_OBSTACLES],
-                body_margin: [[0.0; MAX_OBSTACLES]; MAX_BODIES],
-            };
-            let mut points = [(rho, v, 0.0); MAX_BODIES];
-            for (k, (f, off, r)) in spheres.iter().enumerate() {
-                let pk = point_kinematics(model, &data, f, off);
-                points[k + 1] = (pk.position, pk.velocity.fixed_rows::<3>(0).into_owned(), *r);
-            }
-            for i in 0..scenario.obstacles.len().min(MAX_OBSTACLES) {
-                let o = scenario.obstacle_at(i, s.record.time);
-                st.margin[i] = f64::INFINITY;
-                st.h[i] = f64::INFINITY;
-                for (b, (p, pv, r)) in points.iter().take(1 + spheres.len()).enumerate() {
-                    let v = pv - scenario.obstacle_velocities[i];
-                    let sd = signed_distance(&o, p);
-                    let margin = sd.phi - r;
-                    let h = match (&o, b) {
-                        (Obstacle::Sphere(sp), 0) => barrier_value(sp, a_br, p, &v),
-                        (other, _) => shape_values(other, *r, a_br, p, &v).0,
-                    };
-                    st.body_margin[b][i] = margin;
-                    // A NaN is the worst value (it must reach the verdict).
-                    if margin < st.margin[i] || margin.is_nan() {
-                        st.margin[i] = margin;
-                        st.distance[i] = sd.distance;
-                        st.body[i] = b as u8;
-                    }
-                    if h < st.h[i] || h.is_nan() {
-                        st.h[i] = h;
-                    }
-                }
-            }
-            st
+            body_states(
+                model,
+                &mut data,
+                (&joint_vec::<N>(&s.q), &joint_vec::<N>(&s.qd)),
+                &spheres,
+                m,
+                |i| {
+                    (
+                        scenario.obstacle_at(i, s.record.time),
+                        scenario.obstacle_velocities[i],
+                    )
+                },
+                a_br,
+            )
         })
         .collect()
+}
+
+/// The [`ToolState`] of the arm at `(q, q̇)`: forward kinematics of `model`, then for each of
+/// the first `obstacles` obstacles (`obstacle(i)`: its geometry now and its velocity) and every
+/// body (the tool point, then `spheres`: frame, offset, radius) the signed distance minus the
+/// body's radius, and `h` (31) of the body's velocity relative to the obstacle's with `a_br`;
+/// each obstacle keeps its closest body (a NaN counts as the worst value, so that it reaches
+/// the verdict). The one computation of the ground truth, for `simulate` and the robot's writer.
+pub fn body_states<const N: usize>(
+    model: &safeteach_dynamics::Model<N>,
+    data: &mut Data<N>,
+    (q, qd): (
+        &safeteach_dynamics::JointVec<N>,
+        &safeteach_dynamics::JointVec<N>,
+    ),
+    spheres: &[(safeteach_dynamics::FrameRef<N>, Vector3<f64>, f64)],
+    obstacles: usize,
+    obstacle: impl Fn(usize) -> (Obstacle, Vector3<f64>),
+    a_br: f64,
+) -> ToolState {
+    forward_kinematics_velocity(model, data, q, qd);
+    let rho = data.o_t_ee.translation.vector;
+    let tv = data.tool_velocity;
+    let v = Vector3::new(tv[0], tv[1], tv[2]);
+    let mut st = ToolState {
+        rho,
+        v,
+        distance: [0.0; MAX_OBSTACLES],
+        margin: [0.0; MAX_OBSTACLES],
+        h: [0.0; MAX_OBSTACLES],
+        body: [0; MAX_OBSTACLES],
+        body_margin: [[0.0; MAX_OBSTACLES]; MAX_BODIES],
+    };
+    let nb = (1 + spheres.len()).min(MAX_BODIES);
+    let mut points = [(rho, v, 0.0); MAX_BODIES];
+    for (k, (f, off, r)) in spheres.iter().take(MAX_BODIES - 1).enumerate() {
+        let pk = point_kinematics(model, data, f, off);
+        points[k + 1] = (pk.position, pk.velocity.fixed_rows::<3>(0).into_owned(), *r);
+    }
+    for i in 0..obstacles.min(MAX_OBSTACLES) {
+        let (o, vo) = obstacle(i);
+        st.margin[i] = f64::INFINITY;
+        st.h[i] = f64::INFINITY;
+        for (b, (p, pv, r)) in points.iter().take(nb).enumerate() {
+            let v = pv - vo;
+            let sd = signed_distance(&o, p);
+            let margin = sd.phi - r;
+            let h = match (&o, b) {
+                (Obstacle::Sphere(sp), 0) => barrier_value(sp, a_br, p, &v),
+                (other, _) => shape_values(other, *r, a_br, p, &v).0,
+            };
+            st.body_margin[b][i] = margin;
+            if margin < st.margin[i] || margin.is_nan() {
+                st.margin[i] = margin;
+                st.distance[i] = sd.distance;
+                st.body[i] = b as u8;
+            }
+            if h < st.h[i] || h.is_nan() {
+                st.h[i] = h;
+            }
+        }
+    }
+    st
 }
 
 /// A margin `‖Δρ‖ − D_s` to one obstacle at one step.

@@ -23,7 +23,7 @@ mod batches;
 mod common;
 
 use batches::{batches_mode, run};
-use common::{all_limits_case, hold, model7, q0_7};
+use common::{all_limits_case, elbow_wrist_hand, four_shapes, hold, model7, q0_7};
 use criterion::Criterion;
 use nalgebra::{UnitQuaternion, Vector3};
 use safeteach::barrier::sphere::sphere_row;
@@ -94,23 +94,7 @@ fn bench(c: &mut Criterion) {
     }
     // Four obstacles, one of each shape, around the tool: the pushed-toward sphere (active), a
     // table below, a pole beside and a box in front (rows built, inactive).
-    let shapes = [
-        near,
-        Obstacle::Plane(Plane {
-            point: (p - Vector3::new(0.0, 0.0, 0.15)).into(),
-            normal: [0.0, 0.0, 1.0],
-        }),
-        Obstacle::Capsule(Capsule {
-            a: (p + Vector3::new(0.0, -0.15, -0.2)).into(),
-            b: (p + Vector3::new(0.0, -0.15, 0.2)).into(),
-            radius: 0.03,
-        }),
-        Obstacle::Cuboid(Cuboid {
-            center: (p + Vector3::new(0.2, 0.0, 0.0)).into(),
-            half_extents: [0.05, 0.1, 0.1],
-            rotation: [0.0, 0.0, 0.3],
-        }),
-    ];
+    let shapes = four_shapes(&p);
     let mut ctrl = Controller::new(m.clone(), Settings::default(), &shapes).unwrap();
     let input = StepInput {
         time: 0.0,
@@ -135,26 +119,7 @@ fn bench(c: &mut Criterion) {
     let q7 = q0_7();
     let mut ctrl7 = Controller::new(m7.clone(), Settings::default(), &shapes)
         .unwrap()
-        .protect(&[
-            ProtectedSphere {
-                name: Some("elbow".into()),
-                link: "panda_link4".into(),
-                offset: [-0.045, 0.047, 0.030],
-                radius: 0.129,
-            },
-            ProtectedSphere {
-                name: Some("wrist".into()),
-                link: "panda_link7".into(),
-                offset: [0.0, 0.0, 0.001],
-                radius: 0.139,
-            },
-            ProtectedSphere {
-                name: Some("hand".into()),
-                link: "panda_hand".into(),
-                offset: [0.0, -0.002, 0.025],
-                radius: 0.108,
-            },
-        ])
+        .protect(&elbow_wrist_hand())
         .unwrap();
     let input7 = StepInput {
         time: 0.0,

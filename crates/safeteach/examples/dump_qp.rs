@@ -30,7 +30,7 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::{hold, model7, operator_torque, q0_7, rk4};
+use common::{elbow_wrist_hand, four_shapes, hold, model7, operator_torque, q0_7, rk4};
 use nalgebra::{SVector, Vector3};
 use safeteach::qp::{QpStatus, QpWorkspace};
 use safeteach::*;
@@ -154,46 +154,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     let p = d.o_t_ee.translation.vector;
     // The four shapes of `benches/step.rs`, placed around the tool of q0_7 (which is where the
     // 6-DoF case's tool is).
-    let shapes = [
-        Obstacle::Sphere(Sphere {
-            center: (p + Vector3::new(0.0, 0.07, 0.0)).into(),
-            safety_distance: 0.05,
-        }),
-        Obstacle::Plane(Plane {
-            point: (p - Vector3::new(0.0, 0.0, 0.15)).into(),
-            normal: [0.0, 0.0, 1.0],
-        }),
-        Obstacle::Capsule(Capsule {
-            a: (p + Vector3::new(0.0, -0.15, -0.2)).into(),
-            b: (p + Vector3::new(0.0, -0.15, 0.2)).into(),
-            radius: 0.03,
-        }),
-        Obstacle::Cuboid(Cuboid {
-            center: (p + Vector3::new(0.2, 0.0, 0.0)).into(),
-            half_extents: [0.05, 0.1, 0.1],
-            rotation: [0.0, 0.0, 0.3],
-        }),
-    ];
-    let mut ctrl = Controller::new(m7.clone(), Settings::default(), &shapes)?.protect(&[
-        ProtectedSphere {
-            name: Some("elbow".into()),
-            link: "panda_link4".into(),
-            offset: [-0.045, 0.047, 0.030],
-            radius: 0.129,
-        },
-        ProtectedSphere {
-            name: Some("wrist".into()),
-            link: "panda_link7".into(),
-            offset: [0.0, 0.0, 0.001],
-            radius: 0.139,
-        },
-        ProtectedSphere {
-            name: Some("hand".into()),
-            link: "panda_hand".into(),
-            offset: [0.0, -0.002, 0.025],
-            radius: 0.108,
-        },
-    ])?;
+    let shapes = four_shapes(&p);
+    let mut ctrl =
+        Controller::new(m7.clone(), Settings::default(), &shapes)?.protect(&elbow_wrist_hand())?;
     let reference = hold(&m7, &q7);
     let dt = ctrl.settings().dt;
     let qd_bench = [0.1, -0.2, 0.15, 0.3, -0.1, 0.2, 0.1];

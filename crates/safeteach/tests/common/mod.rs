@@ -252,3 +252,45 @@ pub fn hold<const N: usize>(m: &Model<N>, q: &JointVec<N>) -> Reference {
         twist: Vec6::zeros(),
     }
 }
+
+/// The elbow, wrist and hand spheres of the recommended Panda set
+/// (`scenarios/protect/panda.toml`), as the benchmark's four-by-four case protects them.
+pub fn elbow_wrist_hand() -> [ProtectedSphere; 3] {
+    let s = |name: &str, link: &str, offset: [f64; 3], radius: f64| ProtectedSphere {
+        name: Some(name.into()),
+        link: link.into(),
+        offset,
+        radius,
+    };
+    [
+        s("elbow", "panda_link4", [-0.045, 0.047, 0.030], 0.129),
+        s("wrist", "panda_link7", [0.0, 0.0, 0.001], 0.139),
+        s("hand", "panda_hand", [0.0, -0.002, 0.025], 0.108),
+    ]
+}
+
+/// The four shapes of the benchmark's `four_shapes` and `four_by_four` cases around the tool
+/// position `p`: a sphere 7 cm along +y (`D_s` = 5 cm, the one a push toward +y reaches), a
+/// table 15 cm below, a pole 15 cm along −y and a box 20 cm along +x, turned by 0.3 rad.
+pub fn four_shapes(p: &Vector3<f64>) -> [Obstacle; 4] {
+    [
+        Obstacle::Sphere(Sphere {
+            center: (p + Vector3::new(0.0, 0.07, 0.0)).into(),
+            safety_distance: 0.05,
+        }),
+        Obstacle::Plane(Plane {
+            point: (p - Vector3::new(0.0, 0.0, 0.15)).into(),
+            normal: [0.0, 0.0, 1.0],
+        }),
+        Obstacle::Capsule(Capsule {
+            a: (p + Vector3::new(0.0, -0.15, -0.2)).into(),
+            b: (p + Vector3::new(0.0, -0.15, 0.2)).into(),
+            radius: 0.03,
+        }),
+        Obstacle::Cuboid(Cuboid {
+            center: (p + Vector3::new(0.2, 0.0, 0.0)).into(),
+            half_extents: [0.05, 0.1, 0.1],
+            rotation: [0.0, 0.0, 0.3],
+        }),
+    ]
+}
