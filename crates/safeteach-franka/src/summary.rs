@@ -746,10 +746,15 @@ mod tests {
                             && x.record.flags.contains(StepFlag::TorqueLimitActive)
                     })
                     .count();
+                let mut beyond = safeteach_sim::summary::BeyondStrength::default();
+                for x in s {
+                    beyond.push(&x.record);
+                }
                 reasons.push(safeteach_sim::summary::tank_limit_reason(
                     s[k].record.time,
                     count,
                     held,
+                    &beyond,
                 ));
             }
             if reasons.is_empty() {

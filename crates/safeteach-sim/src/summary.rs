@@ -326,9 +326,10 @@ pub fn passivity(s: &[Sample], delta: f64) -> Verdict {
 
 /// The passivity verdict's reason for `count` steps flagged `tank_limit` from `t` (s), `held`
 /// of them with a torque or torque-rate row active: there the command was held at the arm's
-/// limits, and the tank is charged for what the limits took from the impedance (docs/findings.md,
-/// "Saturation at the stretched-arm singularity").
-pub fn tank_limit_reason(t: f64, count: usize, held: usize) -> String {
+/// limits, and the tank is charged for what the limits took from the impedance; and the steps
+/// flagged `beyond_strength` if there were any (docs/findings.md, "Forces beyond the arm's
+/// strength").
+pub fn tank_limit_reason(t: f64, count: usize, held: usize, beyond: &BeyondStrength) -> String {
     let held = match held {
         0 => String::new(),
         h => format!(
@@ -339,8 +340,43 @@ pub fn tank_limit_reason(t: f64, count: usize, held: usize) -> String {
     };
     format!(
         "the tank could not pay for the step's booking: first tank_limit at t = {t:.3} s \
-         ({count} steps{held})"
+         ({count} steps{held}){}",
+        beyond.reason()
     )
+}
+
+/// The steps flagged `beyond_strength` (the estimated push more than the arm can hold within
+/// its effort limits), one step at a time: how many, the first and the last (s).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BeyondStrength {
+    /// Steps flagged.
+    pub steps: usize,
+    /// The first and the last flagged step's time (s).
+    pub span: Option<(f64, f64)>,
+}
+
+impl BeyondStrength {
+    /// The next step's record.
+    pub fn push(&mut self, r: &StepRecord) {
+        if r.flags.contains(StepFlag::BeyondStrength) {
+            self.steps += 1;
+            let span = self.span.get_or_insert((r.time, r.time));
+            span.1 = r.time;
+        }
+    }
+
+    /// What a verdict's reason adds: empty without such a step.
+    pub fn reason(&self) -> String {
+        match self.span {
+            None => String::new(),
+            Some((a, b)) => format!(
+                "; the estimated push was more than the arm can hold within its effort limits \
+                 on {} steps from t = {a:.3} s to {b:.3} s (beyond_strength): no command within \
+                 the limits resists it, and nothing is guaranteed against it",
+                self.steps
+            ),
+        }
+    }
 }
 
 /// [`active_intervals`] one step at a time.
@@ -393,6 +429,8 @@ pub struct Passivity {
     tank_limit_at_torque_limits: usize,
     /// Steps flagged `decomposition_failed`.
     decomposition_failed: usize,
+    /// Steps flagged `beyond_strength`.
+    beyond_strength: BeyondStrength,
 }
 
 impl Passivity {
@@ -406,6 +444,7 @@ impl Passivity {
             tank_limit: (None, 0),
             tank_limit_at_torque_limits: 0,
             decomposition_failed: 0,
+            beyond_strength: BeyondStrength::default(),
         }
     }
 
@@ -427,6 +466,7 @@ impl Passivity {
         if r.flags.contains(StepFlag::DecompositionFailed) {
             self.decomposition_failed += 1;
         }
+        self.beyond_strength.push(r);
     }
 
     /// The verdict of the steps pushed.
@@ -443,6 +483,7 @@ impl Passivity {
                 t,
                 count,
                 self.tank_limit_at_torque_limits,
+                &self.beyond_strength,
             ));
         }
         if !reasons.is_empty() {
@@ -575,6 +616,9 @@ impl RecordStats {
                  meet them: what pushed the arm there exceeded what it can resist within \
                  those limits"
             );
+        }
+        if intrusion {
+            reason += &self.passivity.beyond_strength.reason();
         }
         Verdict {
             value: safety.is_safe(),

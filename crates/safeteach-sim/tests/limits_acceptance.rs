@@ -12,13 +12,13 @@
 
 use nalgebra::Vector3;
 use safeteach::barrier::shape::signed_distance;
-use safeteach::{Obstacle, StepStatus};
+use safeteach::{Obstacle, StepFlag, StepStatus};
 use safeteach_dynamics::{forward_kinematics, gravity, tool_jacobian, Data};
 mod common;
 use common::egg_edited_run;
-use safeteach_sim::run::{joint_vec, RunResult};
+use safeteach_sim::run::{joint_vec, RunResult, Sample};
 use safeteach_sim::scenario::Scenario;
-use safeteach_sim::summary::passivity;
+use safeteach_sim::summary::{passivity, RecordStats};
 use safeteach_sim::truth::SAFE_TOLERANCE_M;
 
 /// The acceptance checks of this file's documentation (the distance only with `safe`, the
@@ -187,6 +187,17 @@ fn a_push_beyond_the_arms_strength_keeps_every_limit_of_the_robot() {
         "the premise: the arm holds {cap:.1} N at the grasp"
     );
     assert_acceptance("push beyond the arm's strength", &sc, &r, false, false);
+    let flagged = assert_beyond_strength_flagged_exactly("push beyond the arm's strength", &sc, &r);
+    assert!(flagged > 0, "the push was never flagged beyond_strength");
+    let stats = RecordStats::of(&r.samples, 1e-3, sc.file.controller.tank.lower_bound);
+    let truth = safeteach_sim::truth::RunTruth::measure(&sc, &r);
+    let verdict = stats.safety_verdict(&truth.safety());
+    assert!(!verdict.value);
+    assert!(
+        verdict.reason.contains("beyond_strength"),
+        "{}",
+        verdict.reason
+    );
 }
 
 fn reference(end: &str, name: &str) -> (Scenario, RunResult) {
@@ -241,9 +252,44 @@ fn beyond_reach() -> (Scenario, RunResult) {
     )
 }
 
+/// Whether holding the arm still at the sample's `q` against its true push takes more than the
+/// effort limits: `|G_j − (Jᵀ F_ext)_j| > τ_max,j` on some joint (recomputed from the log and the
+/// plant's model, independently of the controller's flag `beyond_strength`).
+fn needs_more_than_the_effort_limits(sc: &Scenario, s: &Sample) -> bool {
+    let m = &sc.arm.six().expect("six joints").model;
+    let mut d = Data::new(m);
+    forward_kinematics(m, &mut d, &joint_vec::<6>(&s.q));
+    gravity(m, &mut d);
+    tool_jacobian(m, &mut d);
+    let tau_ext = d.jacobian.tr_mul(&s.fext);
+    (0..6).any(|j| (d.gravity[j] - tau_ext[j]).abs() > m.limits().effort[j])
+}
+
+/// The steps flagged `beyond_strength` are the steps whose logged state and push need more than
+/// the effort limits (the simulator's estimate is exact), and how many there are.
+fn assert_beyond_strength_flagged_exactly(name: &str, sc: &Scenario, r: &RunResult) -> usize {
+    let mut n = 0;
+    for s in &r.samples {
+        let flagged = s.record.flags.contains(StepFlag::BeyondStrength);
+        assert_eq!(
+            flagged,
+            needs_more_than_the_effort_limits(sc, s),
+            "{name}: beyond_strength at t = {}",
+            s.record.time
+        );
+        n += usize::from(flagged);
+    }
+    n
+}
+
 /// A reference that drives the arm far beyond its reach, into the stretched-arm singularity and
-/// the elbow toward its limit: 0.6 m forward and 0.4 m up over 3 s, turned by 2.5 rad about z.
-/// Safe and within every limit.
+/// the elbow toward its limit: 0.6 m forward and 0.4 m up over 3 s, turned by 2.5 rad about z,
+/// with the egg's hand (80 N). Safe and within every limit. Not passive: from t = 2.627 s the
+/// hand pushes harder than the arm can hold at that pose (`holding_capacity` 54–70 N through
+/// the push, against 80 N; flag `beyond_strength` on 290 steps, to t = 2.916 s), and from
+/// t = 2.764 s the tank cannot pay what the limits take from the impedance (docs/findings.md,
+/// "Forces beyond the arm's strength"). No `tank_limit` comes before the push exceeds the arm's
+/// strength, and the verdict says so.
 #[test]
 fn a_reference_beyond_reach_keeps_every_limit() {
     let (sc, r) = beyond_reach();
@@ -252,17 +298,55 @@ fn a_reference_beyond_reach_keeps_every_limit() {
         r.samples.iter().any(|s| s.record.joint_rows_active > 0),
         "no joint-limit row was ever active"
     );
+    let flagged = assert_beyond_strength_flagged_exactly("reference beyond reach", &sc, &r);
+    assert!(
+        flagged > 0,
+        "the premise: the push exceeds the arm's strength"
+    );
+    let first = |f: StepFlag| r.samples.iter().find(|s| s.record.flags.contains(f));
+    let beyond = first(StepFlag::BeyondStrength)
+        .expect("flagged")
+        .record
+        .time;
+    if let Some(t) = first(StepFlag::TankLimit) {
+        assert!(
+            t.record.time > beyond,
+            "tank_limit at t = {} before the push exceeded the arm's strength ({beyond} s)",
+            t.record.time
+        );
+        let verdict = passivity(&r.samples, sc.file.controller.tank.lower_bound);
+        assert!(
+            verdict.reason.contains("beyond_strength"),
+            "{}",
+            verdict.reason
+        );
+    }
 }
 
-/// BUG (open, docs/findings.md "Saturation at the stretched-arm singularity"): the same run is
-/// not passive: at the singularity, with the operator pushing, the torque rows clip the command
-/// and the clipped torque does positive work on the arm (`q̇ᵀΔτ > 0`) while the tank is full and
-/// credits nothing; 292 `tank_limit` steps from t = 2.764 s.
+/// The same reference beyond reach with the hand's force limited to 50 N, which the arm can
+/// hold all along (no step needs more than the effort limits, recomputed from the log): every
+/// check holds, passivity included, while the joint-limit rows hold the elbow off its limit at
+/// the singularity. (70 N, above the arm's strength from t = 2.642 s on 445 steps, is passive as
+/// well: a push beyond the arm's strength loses the guarantee, not always the property.)
 #[test]
-#[ignore = "open: torque saturation at the stretched-arm singularity drains the tank"]
-fn a_reference_beyond_reach_stays_passive() {
-    let (sc, r) = beyond_reach();
-    assert_acceptance("reference beyond reach", &sc, &r, true, true);
+fn a_reference_beyond_reach_with_a_push_the_arm_can_hold_stays_passive() {
+    let (sc, r) = egg_edited_run(
+        &[
+            (
+                "{ time = 6.0, offset = [0.0, 0.3, 0.0], rotation = [0.0, 0.0, 1.5] }",
+                "{ time = 3.0, offset = [0.6, 0.0, 0.4], rotation = [0.0, 0.0, 2.5] }",
+            ),
+            ("force_limit = 80.0", "force_limit = 50.0"),
+        ],
+        "reference-beyond-reach-50N",
+    );
+    assert_acceptance("reference beyond reach, 50 N", &sc, &r, true, true);
+    let flagged = assert_beyond_strength_flagged_exactly("reference beyond reach, 50 N", &sc, &r);
+    assert_eq!(flagged, 0, "the premise: the arm holds the push all along");
+    assert!(
+        r.samples.iter().any(|s| s.record.joint_rows_active > 0),
+        "no joint-limit row was ever active"
+    );
 }
 
 fn estimate_error() -> (Scenario, RunResult) {

@@ -727,6 +727,12 @@ impl<const N: usize> Controller<N> {
             st.tau_hat[j] = tau_hat[j];
             self.last_tau_hat[j] = tau_hat[j];
         }
+        // Holding the arm still against the estimated push takes `τ = G − τ̂_ext`: beyond the
+        // effort box no command resists it (docs/findings.md, "Forces beyond the arm's
+        // strength").
+        if (0..N).any(|j| (d.gravity[j] - tau_hat[j]).abs() > eff[j]) {
+            st.rec.flags.insert(StepFlag::BeyondStrength);
+        }
         // The reference: the input's if valid, else the last valid one, else the tool at rest.
         let rho = st.rho;
         if self.reference_valid(&input.reference, &rho) {

@@ -154,11 +154,17 @@ pub enum StepFlag {
     /// The tare ended in this step with an offset beyond `external_torque_error` on some joint
     /// (someone touched the arm, or the bound is wrong): nothing is subtracted.
     TareRejected,
+    /// The estimated external torque is more than the arm can hold within its effort limits:
+    /// `|G_j − τ̂_ext,j| > τ_max,j` on some joint (a static test: holding the arm still against
+    /// the push takes `τ = G − τ̂_ext`). No command within the limits then resists the push,
+    /// so neither the safety distance nor passivity can be guaranteed while it lasts
+    /// (`docs/findings.md`, "Forces beyond the arm's strength").
+    BeyondStrength,
 }
 
 impl StepFlag {
     /// Every flag, in declaration order (the order of [`StepFlags`]' `Display`).
-    pub const ALL: [StepFlag; 23] = [
+    pub const ALL: [StepFlag; 24] = [
         StepFlag::AtBoundary,
         StepFlag::Unsafe,
         StepFlag::QpInfeasible,
@@ -182,6 +188,7 @@ impl StepFlag {
         StepFlag::TorqueClamped,
         StepFlag::TareApplied,
         StepFlag::TareRejected,
+        StepFlag::BeyondStrength,
     ];
 
     /// The flag's name in logs, e.g. `at_boundary`.
@@ -210,6 +217,7 @@ impl StepFlag {
             StepFlag::TorqueClamped => "torque_clamped",
             StepFlag::TareApplied => "tare_applied",
             StepFlag::TareRejected => "tare_rejected",
+            StepFlag::BeyondStrength => "beyond_strength",
         }
     }
 

@@ -294,3 +294,35 @@ fn settings_errors_name_the_field_and_value() {
         .to_string();
     assert!(e.contains("obstacle 0") && e.contains("center"), "{e}");
 }
+
+/// `beyond_strength` is set exactly when holding the arm against the estimate would take more
+/// than the effort limits, `|G_j − τ̂_ext,j| > τ_max,j` on some joint (`G` recomputed here with
+/// `safeteach_dynamics::gravity`): an estimate that leaves `G − τ̂_ext` at `(1 ± 10⁻³) τ_max,j`
+/// on one joint, either sign, for every joint, flags the step only beyond the limit (the 10⁻³
+/// is far above the rounding of `G`, ~10⁻¹⁴ Nm). The step stays a controlled one.
+#[test]
+fn beyond_strength_flags_an_estimate_that_the_effort_limits_cannot_hold() {
+    let m = model();
+    let mut d = Data::new(&m);
+    forward_kinematics(&m, &mut d, &q0());
+    gravity(&m, &mut d);
+    let eff = m.limits().effort;
+    for j in 0..6 {
+        for sign in [1.0, -1.0] {
+            for (factor, expected) in [(1.0 - 1e-3, false), (1.0 + 1e-3, true)] {
+                let mut c = Controller::new(m.clone(), Settings::default(), &[]).unwrap();
+                let mut tau = d.gravity;
+                tau[j] -= sign * factor * eff[j];
+                let out = c.step(&input(0.0, q0(), JointVec::zeros(), tau));
+                assert_eq!(
+                    out.record.flags.contains(StepFlag::BeyondStrength),
+                    expected,
+                    "joint {}, G − τ̂ = {:+} τ_max",
+                    j + 1,
+                    sign * factor
+                );
+                assert!(!matches!(out.record.status, StepStatus::Fault(_)));
+            }
+        }
+    }
+}
