@@ -29,7 +29,7 @@
 
 use crate::barrier::joint::JointLimitModel;
 use crate::barrier::robust::tighten;
-use crate::barrier::shape::{shape_row, shape_values};
+use crate::barrier::shape::{shape_row_prepared, shape_values, PreparedShape};
 use crate::barrier::sphere::{barrier_values, sphere_row};
 use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
@@ -228,6 +228,8 @@ pub struct Controller<const N: usize> {
     k: Mat6,
     d: Mat6,
     obstacles: Vec<Obstacle>,
+    /// Each obstacle's prepared shape (`barrier::shape::PreparedShape`), kept with `obstacles`.
+    shapes: [PreparedShape; MAX_OBSTACLES],
     /// Each obstacle's translational velocity (m/s, base frame); 0 unless set by
     /// [`Controller::set_obstacle`].
     obstacle_velocity: [Vector3<f64>; MAX_OBSTACLES],
@@ -243,6 +245,9 @@ pub struct Controller<const N: usize> {
     protected: Vec<Protected<N>>,
     /// `J_lin` (3 × N) of each protected sphere's centre at the current step.
     protected_jlin: [SMatrix<f64, 3, N>; MAX_PROTECTED],
+    /// The barrier state of each protected sphere's centre at the current step (the first
+    /// `protected.len()` entries).
+    point_states: [BarrierState; MAX_PROTECTED],
     /// Number of barrier rows of the current step (obstacles × points).
     n_barrier: usize,
     /// The coefficient on `−v̇` of each barrier row (`Δρ`, or the shape's normal), and which
@@ -359,6 +364,15 @@ impl<const N: usize> Controller<N> {
             k,
             d,
             obstacles: obstacles.to_vec(),
+            shapes: std::array::from_fn(|i| {
+                obstacles.get(i).map_or(
+                    PreparedShape::Sphere {
+                        center: Vector3::zeros(),
+                        radius: 0.0,
+                    },
+                    PreparedShape::new,
+                )
+            }),
             obstacle_velocity: [Vector3::zeros(); MAX_OBSTACLES],
             limits,
             qp: QpWorkspace::new(),
@@ -367,6 +381,15 @@ impl<const N: usize> Controller<N> {
             limit_b: [0.0; QP_CAPACITY],
             protected: Vec::new(),
             protected_jlin: [SMatrix::zeros(); MAX_PROTECTED],
+            point_states: [BarrierState {
+                rho: Vector3::zeros(),
+                v: Vector3::zeros(),
+                w: SMatrix::zeros(),
+                c: Vector3::zeros(),
+                phi_v: Vector3::zeros(),
+                kd: Vec6::zeros(),
+                lin_per_torque: SMatrix::zeros(),
+            }; MAX_PROTECTED],
             n_barrier: 0,
             obstacle_dr: [Vector3::zeros(); MAX_BARRIER_ROWS],
             row_point: [0; MAX_BARRIER_ROWS],
@@ -527,6 +550,7 @@ impl<const N: usize> Controller<N> {
             });
         }
         self.obstacles[index] = obstacle;
+        self.shapes[index] = PreparedShape::new(&obstacle);
         self.obstacle_velocity[index] = Vector3::from(velocity);
         Ok(())
     }
@@ -870,7 +894,6 @@ impl<const N: usize> Controller<N> {
         // A sphere's centre p has v̇_p = J_p q̈ + J̇_p q̇ with q̈ = M⁻¹(Jᵀu + r),
         // r = τ̂_ext − JᵀF̂_ext − C q̇ + τ_ns: W_p = J_p,lin M⁻¹Jᵀ, c_p = −(J_p,lin M⁻¹ r + (J̇_p q̇)_lin).
         let np = self.protected.len();
-        let mut point_states = [bs; MAX_PROTECTED];
         if np > 0 {
             // With `P = M⁻¹ J_p,linᵀ` (three solves with the Cholesky factor, M symmetric):
             // W_p = Pᵀ Jᵀ and J_p,lin M⁻¹ r = Pᵀ r; P is also the row's sensitivity to a
@@ -882,7 +905,7 @@ impl<const N: usize> Controller<N> {
                 let minv_jlin_t: SMatrix<f64, N, 3> =
                     mass_inverse_times(&self.data, &jlin.transpose());
                 self.protected_jlin[k] = jlin;
-                point_states[k] = BarrierState {
+                self.point_states[k] = BarrierState {
                     rho: pk.position,
                     v: pk.velocity.fixed_rows::<3>(0).into_owned(),
                     w: minv_jlin_t.tr_mul(&jac.transpose()),
@@ -910,23 +933,32 @@ impl<const N: usize> Controller<N> {
                 let own = if point == 0 {
                     &bs
                 } else {
-                    &point_states[point - 1]
+                    &self.point_states[point - 1]
                 };
-                let rel = BarrierState {
-                    v: own.v - self.obstacle_velocity[i],
-                    ..*own
+                // (A copy only for a moving obstacle: the state is ~0.5 kB.)
+                let moved;
+                let rel = if self.obstacle_velocity[i] == Vector3::zeros() {
+                    own
+                } else {
+                    moved = BarrierState {
+                        v: own.v - self.obstacle_velocity[i],
+                        ..*own
+                    };
+                    &moved
                 };
                 let mut row = match (o, point) {
-                    (Obstacle::Sphere(sp), 0) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, &rel),
-                    (other, 0) => shape_row(other, 0.0, s.a_br, s.gamma, s.z, s.form, &rel),
-                    (other, k) => shape_row(
-                        other,
+                    (Obstacle::Sphere(sp), 0) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, rel),
+                    (_, 0) => {
+                        shape_row_prepared(&self.shapes[i], 0.0, s.a_br, s.gamma, s.z, s.form, rel)
+                    }
+                    (_, k) => shape_row_prepared(
+                        &self.shapes[i],
                         self.protected[k - 1].radius,
                         s.a_br,
                         s.gamma,
                         s.z,
                         s.form,
-                        &rel,
+                        rel,
                     ),
                 };
                 tighten(&mut row, own, &self.torque_error, s.robust_gamma);

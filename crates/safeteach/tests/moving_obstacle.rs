@@ -130,3 +130,46 @@ fn an_approaching_box_pushes_the_tool_away() {
     assert!(active > 1000, "constrained on {active} steps only");
     assert!(moved_by > 0.05, "the tool moved {moved_by} m");
 }
+
+/// A box turned and moved by `set_obstacle` is the box the next step's row sees: the record's
+/// margin equals its signed distance at the tool, computed from the new box alone (the
+/// controller keeps the box's rotation matrix between steps and must renew it).
+#[test]
+fn set_obstacle_renews_a_boxs_rotation() {
+    let m = model();
+    let (p, _) = tool_pose(&m, &q0());
+    let first = Obstacle::Cuboid(Cuboid {
+        center: (p + Vector3::new(0.0, 0.3, 0.0)).into(),
+        half_extents: [0.12, 0.02, 0.05],
+        rotation: [0.0, 0.0, 0.0],
+    });
+    let turned = Obstacle::Cuboid(Cuboid {
+        center: (p + Vector3::new(0.05, 0.2, 0.0)).into(),
+        half_extents: [0.12, 0.02, 0.05],
+        rotation: [0.2, -0.4, 1.2],
+    });
+    let mut ctrl = Controller::new(m, Settings::default(), &[first]).unwrap();
+    let input = StepInput {
+        time: 0.0,
+        q: q0(),
+        qd: JointVec::zeros(),
+        external: ExternalEstimate::JointTorque(JointVec::zeros()),
+        reference: hold_start(),
+    };
+    let before = ctrl.step(&input).record.margin[0];
+    assert_eq!(before, signed_distance(&first, &p).phi);
+    ctrl.set_obstacle(0, turned, [0.0; 3]).unwrap();
+    let after = ctrl
+        .step(&StepInput {
+            time: 1e-3,
+            ..input
+        })
+        .record
+        .margin[0];
+    let expected = signed_distance(&turned, &p).phi;
+    assert_eq!(after, expected);
+    assert!(
+        (after - before).abs() > 1e-3,
+        "the turn did not change the distance"
+    );
+}

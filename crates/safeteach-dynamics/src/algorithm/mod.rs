@@ -4,6 +4,7 @@ pub mod aba;
 pub mod cholesky;
 pub mod coriolis;
 pub mod crba;
+pub mod gauss_jordan;
 pub mod jacobian;
 pub mod kinematics;
 pub mod operational_space;

@@ -11,6 +11,7 @@
 //! no `J⁻¹`): that is what the exact safety constraint uses.
 
 use super::cholesky::{back_substitute, cholesky_in_place, forward_substitute, lower_inverse};
+use super::gauss_jordan::gauss_jordan_inverse;
 use crate::{Data, Mat6, Model, Vec6};
 use nalgebra::{SMatrix, SVector};
 
@@ -94,7 +95,7 @@ pub fn operational_space<const N: usize>(
     let cond;
     if N == 6 {
         let j = Mat6::from_fn(|r, c| data.jacobian[(r, c)]);
-        let Some(jinv) = j.lu().try_inverse() else {
+        let Some(jinv) = gauss_jordan_inverse(&j) else {
             return clear(data, OperationalSpaceStatus::Singular);
         };
         cond = norm1(&j) * norm1(&jinv);

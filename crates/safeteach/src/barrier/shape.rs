@@ -28,7 +28,7 @@
 
 use super::sphere::{D_FLOOR, S_FLOOR};
 use super::{BarrierRow, BarrierState};
-use crate::settings::{Capsule, Cuboid, DynamicsForm, Obstacle, Plane, Sphere};
+use crate::settings::{DynamicsForm, Obstacle};
 use nalgebra::{Matrix3, Vector3};
 use safeteach_dynamics::Vec6;
 
@@ -52,11 +52,110 @@ pub struct SignedDistance {
 
 /// `φ`, `∇φ`, `∇²φ` of `o` at `p` (base frame).
 pub fn signed_distance(o: &Obstacle, p: &Vector3<f64>) -> SignedDistance {
-    match o {
-        Obstacle::Sphere(s) => sphere_distance(s, p),
-        Obstacle::Plane(pl) => plane_distance(pl, p),
-        Obstacle::Capsule(c) => capsule_distance(c, p),
-        Obstacle::Cuboid(b) => box_distance(b, p),
+    PreparedShape::new(o).signed_distance(p)
+}
+
+/// An obstacle with what its signed distance needs at every point computed once: the unit
+/// normal of a plane, the segment of a capsule, the rotation matrix of a box (three sines and
+/// cosines). The controller keeps one per obstacle, so that a step evaluates each (body,
+/// obstacle) pair without them; the results are those of [`signed_distance`] bit for bit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PreparedShape {
+    /// Centre and radius.
+    Sphere {
+        /// Centre (m).
+        center: Vector3<f64>,
+        /// Radius `D_s` (m).
+        radius: f64,
+    },
+    /// A point on the plane and its unit normal (towards the free side).
+    Plane {
+        /// A point on the plane (m).
+        point: Vector3<f64>,
+        /// Unit normal.
+        normal: Vector3<f64>,
+    },
+    /// The segment `a + t (b − a)` and the radius.
+    Capsule {
+        /// End `a` (m).
+        a: Vector3<f64>,
+        /// `b − a` (m).
+        ab: Vector3<f64>,
+        /// `‖b − a‖²` (m²).
+        l2: f64,
+        /// Radius (m).
+        radius: f64,
+    },
+    /// Centre, half extents and rotation (box frame to base frame).
+    Cuboid {
+        /// Centre (m).
+        center: Vector3<f64>,
+        /// Half extents (m).
+        half_extents: Vector3<f64>,
+        /// `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+        rotation: Matrix3<f64>,
+    },
+}
+
+impl PreparedShape {
+    /// The prepared form of `o`.
+    pub fn new(o: &Obstacle) -> Self {
+        match o {
+            Obstacle::Sphere(s) => PreparedShape::Sphere {
+                center: Vector3::from(s.center),
+                radius: s.safety_distance,
+            },
+            Obstacle::Plane(pl) => PreparedShape::Plane {
+                point: Vector3::from(pl.point),
+                normal: Vector3::from(pl.normal).normalize(),
+            },
+            Obstacle::Capsule(c) => {
+                let a = Vector3::from(c.a);
+                let ab = Vector3::from(c.b) - a;
+                PreparedShape::Capsule {
+                    a,
+                    ab,
+                    l2: ab.norm_squared(),
+                    radius: c.radius,
+                }
+            }
+            Obstacle::Cuboid(b) => PreparedShape::Cuboid {
+                center: Vector3::from(b.center),
+                half_extents: Vector3::from(b.half_extents),
+                rotation: b.rotation_matrix(),
+            },
+        }
+    }
+
+    /// `φ`, `∇φ`, `∇²φ` at `p` (base frame).
+    pub fn signed_distance(&self, p: &Vector3<f64>) -> SignedDistance {
+        match self {
+            PreparedShape::Sphere { center, radius } => point_distance(center, p, *radius),
+            PreparedShape::Plane { point, normal } => {
+                let phi = normal.dot(&(p - point));
+                SignedDistance {
+                    phi,
+                    normal: *normal,
+                    hessian: Matrix3::zeros(),
+                    distance: phi,
+                }
+            }
+            PreparedShape::Capsule { a, ab, l2, radius } => {
+                let t = ((p - a).dot(ab) / l2).clamp(0.0, 1.0);
+                let mut sd = point_distance(&(a + ab * t), p, *radius);
+                if t > 0.0 && t < 1.0 {
+                    // Beside the segment: the distance does not change along it.
+                    let u = ab / l2.sqrt();
+                    sd.hessian -= u * u.transpose() / sd.distance.max(CURVATURE_FLOOR);
+                }
+                sd
+            }
+            PreparedShape::Cuboid {
+                center,
+                half_extents,
+                rotation,
+            } => box_distance(center, half_extents, rotation, p),
+        }
     }
 }
 
@@ -77,39 +176,14 @@ fn point_distance(center: &Vector3<f64>, p: &Vector3<f64>, radius: f64) -> Signe
     }
 }
 
-fn sphere_distance(s: &Sphere, p: &Vector3<f64>) -> SignedDistance {
-    point_distance(&Vector3::from(s.center), p, s.safety_distance)
-}
-
-fn plane_distance(pl: &Plane, p: &Vector3<f64>) -> SignedDistance {
-    let n = Vector3::from(pl.normal).normalize();
-    let phi = n.dot(&(p - Vector3::from(pl.point)));
-    SignedDistance {
-        phi,
-        normal: n,
-        hessian: Matrix3::zeros(),
-        distance: phi,
-    }
-}
-
-fn capsule_distance(c: &Capsule, p: &Vector3<f64>) -> SignedDistance {
-    let a = Vector3::from(c.a);
-    let ab = Vector3::from(c.b) - a;
-    let l2 = ab.norm_squared();
-    let t = ((p - a).dot(&ab) / l2).clamp(0.0, 1.0);
-    let mut sd = point_distance(&(a + ab * t), p, c.radius);
-    if t > 0.0 && t < 1.0 {
-        // Beside the segment: the distance does not change along it.
-        let u = ab / l2.sqrt();
-        sd.hessian -= u * u.transpose() / sd.distance.max(CURVATURE_FLOOR);
-    }
-    sd
-}
-
-fn box_distance(b: &Cuboid, p: &Vector3<f64>) -> SignedDistance {
-    let r = b.rotation_matrix();
-    let e = Vector3::from(b.half_extents);
-    let x = r.transpose() * (p - Vector3::from(b.center));
+fn box_distance(
+    center: &Vector3<f64>,
+    e: &Vector3<f64>,
+    r: &Matrix3<f64>,
+    p: &Vector3<f64>,
+) -> SignedDistance {
+    let (r, e) = (*r, *e);
+    let x = r.transpose() * (p - center);
     let q = Vector3::from_fn(|i, _| x[i].clamp(-e[i], e[i]));
     let delta = x - q;
     let d = delta.norm();
@@ -153,13 +227,13 @@ struct Geometry {
 }
 
 fn geometry(
-    o: &Obstacle,
+    o: &PreparedShape,
     body_radius: f64,
     a_br: f64,
     rho: &Vector3<f64>,
     v: &Vector3<f64>,
 ) -> Geometry {
-    let sd = signed_distance(o, rho);
+    let sd = o.signed_distance(rho);
     let s = sd.phi - body_radius;
     let v_rel = sd.normal.dot(v);
     let h = s.signum() * (2.0 * a_br * s.abs()).sqrt() + v_rel;
@@ -177,7 +251,7 @@ pub fn shape_values(
     rho: &Vector3<f64>,
     v: &Vector3<f64>,
 ) -> (f64, f64, f64) {
-    let g = geometry(o, body_radius, a_br, rho, v);
+    let g = geometry(&PreparedShape::new(o), body_radius, a_br, rho, v);
     (g.h, g.sd.distance, g.s)
 }
 
@@ -190,7 +264,7 @@ pub fn shape_derivative(
     st: &BarrierState,
     u: &Vec6,
 ) -> f64 {
-    let g = geometry(o, body_radius, a_br, &st.rho, &st.v);
+    let g = geometry(&PreparedShape::new(o), body_radius, a_br, &st.rho, &st.v);
     g.drift + g.sd.normal.dot(&st.vdot(form, u))
 }
 
@@ -200,6 +274,27 @@ pub fn shape_derivative(
 /// paper's row, multiplied by `‖Δρ‖`) and this for the other shapes.
 pub fn shape_row(
     o: &Obstacle,
+    body_radius: f64,
+    a_br: f64,
+    gamma: f64,
+    z: u32,
+    form: DynamicsForm,
+    st: &BarrierState,
+) -> BarrierRow {
+    shape_row_prepared(
+        &PreparedShape::new(o),
+        body_radius,
+        a_br,
+        gamma,
+        z,
+        form,
+        st,
+    )
+}
+
+/// [`shape_row`] of a [`PreparedShape`] (the same row, bit for bit).
+pub fn shape_row_prepared(
+    o: &PreparedShape,
     body_radius: f64,
     a_br: f64,
     gamma: f64,
@@ -235,6 +330,7 @@ pub fn shape_row(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::settings::{Capsule, Cuboid, Plane, Sphere};
 
     fn shapes() -> Vec<Obstacle> {
         vec![
@@ -435,7 +531,7 @@ mod tests {
                     shape_values(&o, 0.0, a_br, &rho, &(v + acc * t)).0
                 };
                 let fd = (h_at(dt) - h_at(-dt)) / (2.0 * dt);
-                let g = geometry(&o, 0.0, a_br, &p, &v);
+                let g = geometry(&PreparedShape::new(&o), 0.0, a_br, &p, &v);
                 let pred = g.drift + g.sd.normal.dot(&acc);
                 assert!(
                     (fd - pred).abs() < 1e-6 * (1.0 + pred.abs()),
