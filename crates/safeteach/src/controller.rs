@@ -29,7 +29,7 @@
 
 use crate::barrier::joint::JointLimitModel;
 use crate::barrier::robust::tighten;
-use crate::barrier::shape::{shape_row_prepared, shape_values, PreparedShape};
+use crate::barrier::shape::{shape_row, shape_values, PreparedShape};
 use crate::barrier::sphere::{barrier_values, sphere_row};
 use crate::barrier::BarrierState;
 use crate::lyapunov::{choose_alpha, estimate_k_c, lyapunov};
@@ -381,15 +381,7 @@ impl<const N: usize> Controller<N> {
             limit_b: [0.0; QP_CAPACITY],
             protected: Vec::new(),
             protected_jlin: [SMatrix::zeros(); MAX_PROTECTED],
-            point_states: [BarrierState {
-                rho: Vector3::zeros(),
-                v: Vector3::zeros(),
-                w: SMatrix::zeros(),
-                c: Vector3::zeros(),
-                phi_v: Vector3::zeros(),
-                kd: Vec6::zeros(),
-                lin_per_torque: SMatrix::zeros(),
-            }; MAX_PROTECTED],
+            point_states: [BarrierState::zeros(); MAX_PROTECTED],
             n_barrier: 0,
             obstacle_dr: [Vector3::zeros(); MAX_BARRIER_ROWS],
             row_point: [0; MAX_BARRIER_ROWS],
@@ -948,10 +940,8 @@ impl<const N: usize> Controller<N> {
                 };
                 let mut row = match (o, point) {
                     (Obstacle::Sphere(sp), 0) => sphere_row(sp, s.a_br, s.gamma, s.z, s.form, rel),
-                    (_, 0) => {
-                        shape_row_prepared(&self.shapes[i], 0.0, s.a_br, s.gamma, s.z, s.form, rel)
-                    }
-                    (_, k) => shape_row_prepared(
+                    (_, 0) => shape_row(&self.shapes[i], 0.0, s.a_br, s.gamma, s.z, s.form, rel),
+                    (_, k) => shape_row(
                         &self.shapes[i],
                         self.protected[k - 1].radius,
                         s.a_br,

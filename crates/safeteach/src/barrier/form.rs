@@ -41,6 +41,19 @@ pub struct BarrierState {
 }
 
 impl BarrierState {
+    /// Every field zero: storage to be filled.
+    pub fn zeros() -> Self {
+        BarrierState {
+            rho: Vector3::zeros(),
+            v: Vector3::zeros(),
+            w: SMatrix::zeros(),
+            c: Vector3::zeros(),
+            phi_v: Vector3::zeros(),
+            kd: Vec6::zeros(),
+            lin_per_torque: SMatrix::zeros(),
+        }
+    }
+
     /// The prediction `form` makes at the dynamics in `data` (filled by
     /// `compute_control_terms`; by `compute_all_terms` for the paper form, which needs `C_ξ`),
     /// with the nominal control `kd`, the estimate as the command uses it (`fext_hat`, and

@@ -71,15 +71,10 @@ mod tests {
     #[test]
     fn margin_is_the_worst_corner_of_the_box() {
         let st = BarrierState {
-            rho: Vector3::zeros(),
-            v: Vector3::zeros(),
-            w: SMatrix::zeros(),
-            c: Vector3::zeros(),
-            phi_v: Vector3::zeros(),
-            kd: Vec6::zeros(),
             lin_per_torque: SMatrix::<f64, 3, MAX_JOINTS>::from_fn(|i, j| {
                 ((i * 5 + j * 3) % 7) as f64 * 0.3 - 0.8
             }),
+            ..BarrierState::zeros()
         };
         let row = BarrierRow {
             h: 0.1,

@@ -270,30 +270,10 @@ pub fn shape_derivative(
 
 /// The QP row (42)–(44) of any obstacle shape for a body of radius `body_radius` at the tool,
 /// with `κ(h) = γ h^Z`: `a = −nᵀ W` (paper: `−nᵀ Γ [I₃, 0]`), `b = drift + γ h^Z − nᵀ c`
-/// (paper: `nᵀ Φ v`). The controller uses [`super::sphere::sphere_row`] for spheres (the
-/// paper's row, multiplied by `‖Δρ‖`) and this for the other shapes.
+/// (paper: `nᵀ Φ v`), of the obstacle's [`PreparedShape`]. The controller uses
+/// [`super::sphere::sphere_row`] for the tool against a sphere (the paper's row, multiplied by
+/// `‖Δρ‖`) and this for every other pair.
 pub fn shape_row(
-    o: &Obstacle,
-    body_radius: f64,
-    a_br: f64,
-    gamma: f64,
-    z: u32,
-    form: DynamicsForm,
-    st: &BarrierState,
-) -> BarrierRow {
-    shape_row_prepared(
-        &PreparedShape::new(o),
-        body_radius,
-        a_br,
-        gamma,
-        z,
-        form,
-        st,
-    )
-}
-
-/// [`shape_row`] of a [`PreparedShape`] (the same row, bit for bit).
-pub fn shape_row_prepared(
     o: &PreparedShape,
     body_radius: f64,
     a_br: f64,
@@ -549,7 +529,7 @@ mod tests {
         for o in shapes() {
             let st = state(Vector3::new(0.45, 0.3, 0.65), Vector3::new(-0.2, 0.05, 0.1));
             for form in DynamicsForm::ALL {
-                let row = shape_row(&o, 0.02, 10.0, 1.0, 3, form, &st);
+                let row = shape_row(&PreparedShape::new(&o), 0.02, 10.0, 1.0, 3, form, &st);
                 for k in 0..10 {
                     let mut u = Vec6::from_fn(|i, _| ((i * 7 + k * 13) % 11) as f64 - 5.0);
                     if form != DynamicsForm::Exact6 {
@@ -580,7 +560,15 @@ mod tests {
         let st = state(Vector3::new(0.3, 0.1, 0.4), Vector3::new(-0.2, 0.05, 0.1));
         for form in DynamicsForm::ALL {
             let a = super::super::sphere::sphere_row(&sp, 10.0, 1.0, 3, form, &st);
-            let b = shape_row(&Obstacle::Sphere(sp), 0.0, 10.0, 1.0, 3, form, &st);
+            let b = shape_row(
+                &PreparedShape::new(&Obstacle::Sphere(sp)),
+                0.0,
+                10.0,
+                1.0,
+                3,
+                form,
+                &st,
+            );
             assert!((a.h - b.h).abs() < 1e-14);
             assert!((a.b / a.distance - b.b).abs() < 1e-12 * (1.0 + b.b.abs()));
             assert!((a.a / a.distance - b.a).amax() < 1e-12);
@@ -597,7 +585,15 @@ mod tests {
                 Obstacle::Cuboid(b) => Vector3::from(b.center) + Vector3::new(0.0, 0.0, 0.01),
             };
             let st = state(sd_c, Vector3::zeros());
-            let row = shape_row(&o, 0.0, 10.0, 1.0, 3, DynamicsForm::Exact, &st);
+            let row = shape_row(
+                &PreparedShape::new(&o),
+                0.0,
+                10.0,
+                1.0,
+                3,
+                DynamicsForm::Exact,
+                &st,
+            );
             assert!(row.at_boundary && row.h < 0.0, "{o:?}");
             assert!(row.b.is_finite() && row.a.iter().all(|x| x.is_finite()));
             // Any u on the row (here k^d projected onto it) gives nᵀv̇ ≥ γ|h|³ > 0 (v = 0, so
