@@ -13,13 +13,15 @@
 //!
 //! `t‖a_i‖` is the relaxation of row `i` measured as a distance in `u` (the row's own scale
 //! does not matter); a zero row is relaxed in the units of its `b`. `t` is the smallest
-//! largest violation (an ℓ∞ relaxation, a linear programme in `(u, t)`), found by bisection
-//! on the feasibility of the projection QP: the smallest `t` for which Goldfarb–Idnani finds
-//! a solution that satisfies every row of the level and above to the QP's feasibility
-//! tolerance ([`FEAS_TOL`], checked on every inactive row, including those the iteration
-//! skips as dependent, see `rows_hold`). The upper end of the bracket is the largest
-//! normalised violation of the level at the projection onto the levels above it (feasible by
-//! construction), and the bisection stops when the bracket is below [`RELAX_RTOL`] of it.
+//! largest violation (an ℓ∞ relaxation, a linear programme in `(u, t)`), found by bracketing
+//! on the feasibility of the projection QP (bisection, with probes at the roots of the
+//! infeasible solves' Farkas certificates, see `relaxation`): the smallest `t` for which
+//! Goldfarb–Idnani finds a solution that satisfies every row of the level and above to the
+//! QP's feasibility tolerance ([`FEAS_TOL`], checked on every inactive row, including those
+//! the iteration skips as dependent, see `rows_hold`). The upper end of the bracket is the
+//! largest normalised violation of the level at the projection onto the levels above it
+//! (feasible by construction), and the search stops when the bracket is below [`RELAX_RTOL`]
+//! of it.
 //! The `t` returned is the upper end of the last bracket raised by the tolerance that its
 //! solution was accepted with (`FEAS_TOL (|bᵢ|/‖aᵢ‖ + 2(‖u‖₁ + ‖k‖₁))`, the largest over
 //! the level's rows, a few 1e-11 for data of order 1): at that `t` the accepted solution
@@ -39,13 +41,17 @@
 use super::{QpSolution, QpStatus, QpWorkspace, FEAS_TOL};
 use nalgebra::SVector;
 
-/// Relative width of the final bisection bracket of a relaxation, `2⁻³⁰ ≈ 9.3e-10`: the
-/// relaxation is within this fraction of its upper bracket (plus the raise by the
-/// feasibility tolerance, see the module documentation) above the exact minimum (30
-/// bisection steps). Far below what a 1 ms step resolves, and above the feasibility
+/// Relative width of the final bracket of a relaxation, `2⁻³⁰ ≈ 9.3e-10`: the relaxation is
+/// within this fraction of its upper bracket (plus the raise by the feasibility tolerance, see
+/// the module documentation) above the exact minimum (30 steps of a plain bisection; the
+/// certificate probes usually close it in a few). Far below what a 1 ms step resolves, and above the feasibility
 /// tolerance of the QP (`FEAS_TOL` ≈ 9e-13 relative), so that each tested `t` has a
 /// definite answer.
 pub const RELAX_RTOL: f64 = 1.0 / (1u64 << 30) as f64;
+
+/// Most probes at a Farkas certificate's root in one relaxation (see `relaxation`): each costs
+/// one solve, like a bisection step; after them the bisection goes on alone.
+const ROOT_PROBES: usize = 8;
 
 /// Result of [`QpWorkspace::solve_prioritized`]; the solution itself is
 /// [`QpWorkspace::solution`].
@@ -153,6 +159,9 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
             QpStatus::Solved | QpStatus::Infeasible => {}
             s => return Err(s),
         }
+        // The root of the infeasible solve's Farkas certificate: where the bisection probes
+        // first (see the loop below).
+        let mut root = self.certificate_root(rb, norm, lo, hi, 0.0);
         // Upper bracket: the largest normalised violation at the projection onto the rows
         // above this level (which are feasible: level 1 has none, level 2 the relaxed hard
         // rows).
@@ -185,8 +194,31 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
         // ‖u‖₁ of the solution accepted at t_hi; at the top, the projection above, which
         // satisfies the level as relaxed by t_hi exactly.
         let mut u1 = u.abs().sum();
+        // The bracket keeps `t_lo` infeasible and `t_hi` feasible, each as a solve found it;
+        // only the probes' places differ from a plain bisection. An infeasible solve's Farkas
+        // certificate `y ≥ 0` (`Aᵀy ≈ 0`, `yᵀb(t) < 0`) stays a certificate for every `t` with
+        // `yᵀb(t) < 0`, and `yᵀb(t)` is affine in `t`: its root `t_c` is a lower bound on the
+        // minimum, and the minimum itself when `y` is the programme's optimal dual (LP duality).
+        // So the loop probes `t_c + w/4`, and if that holds, `t_c − w/4`: two feasible-then-
+        // infeasible answers close the bracket to `w/2` at once. An infeasible probe gives the
+        // next certificate (a cutting-plane step on the dual); a feasible one below the root
+        // (`Aᵀy` only ≈ 0) falls back to the midpoint. At most `ROOT_PROBES` such probes, then
+        // plain bisection, so that the worst case stays that of the bisection plus those.
+        let quarter = 0.25 * width;
+        let mut below: Option<f64> = None;
+        let mut budget = ROOT_PROBES;
         while t_hi - t_lo > width {
-            let mid = 0.5 * (t_lo + t_hi);
+            let (mid, at_root) = if let Some(t) = below.take() {
+                (t, false)
+            } else if let Some(tc) = root
+                .take()
+                .filter(|tc| budget > 0 && tc - quarter > t_lo && tc + quarter < t_hi)
+            {
+                budget -= 1;
+                (tc + quarter, true)
+            } else {
+                (0.5 * (t_lo + t_hi), false)
+            };
             set(rb, mid);
             *solves += 1;
             let status = self.solve(k, &a[..hi], &rb[..hi]).status;
@@ -194,8 +226,14 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
                 QpStatus::Solved if self.rows_hold(k, a, rb, norm, hi) => {
                     t_hi = mid;
                     u1 = self.sol.u.abs().sum();
+                    if at_root {
+                        below = Some(mid - 2.0 * quarter);
+                    }
                 }
-                QpStatus::Solved | QpStatus::Infeasible => t_lo = mid,
+                QpStatus::Solved | QpStatus::Infeasible => {
+                    t_lo = mid;
+                    root = self.certificate_root(rb, norm, lo, hi, mid);
+                }
                 s => return Err(s),
             }
         }
@@ -216,6 +254,28 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
         *solves += 1;
         self.solve(k, &a[..hi], &rb[..hi]);
         Ok(t_hi)
+    }
+
+    /// The root in `t` of the last solve's Farkas certificate `y` (when it was infeasible):
+    /// with the level's rows `[lo, hi)` at `rb(t')` = `rb + (t' − t) norm`, `yᵀ rb(t')` is
+    /// affine with slope `Σ_level yᵢ ‖aᵢ‖ > 0`, and negative (a certificate) below the root.
+    /// `None` without a certificate, or when it does not involve the level.
+    fn certificate_root(
+        &self,
+        rb: &[f64; MAX],
+        norm: &[f64; MAX],
+        lo: usize,
+        hi: usize,
+        t: f64,
+    ) -> Option<f64> {
+        if self.sol.status != QpStatus::Infeasible {
+            return None;
+        }
+        let y = &self.sol.lambda;
+        let s: f64 = (0..hi).map(|i| y[i] * rb[i]).sum();
+        let d: f64 = (lo..hi).map(|i| y[i] * norm[i]).sum();
+        let root = t - s / d;
+        (s < 0.0 && d > 0.0 && root.is_finite()).then_some(root)
     }
 
     /// Whether the last solution satisfies every inactive row of `[0, hi)` to the solver's

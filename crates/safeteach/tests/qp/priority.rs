@@ -545,6 +545,16 @@ fn agrees_with_clarabel_on_random_stacks() {
         "{} relaxed stacks certified",
         st.certified
     );
+    // The relaxations probe at their Farkas certificates' roots (`priority.rs`): 8.0 solves
+    // per relaxed stack on these 10 000 stacks (at most 15), against 36.9 (at most 69) for the
+    // plain bisection to 2⁻³⁰ of its bracket that they replace. A bound between the two
+    // fails if the probes stop closing the bracket.
+    let feasible = st.n - st.relaxed;
+    let per_relaxed = (st.solves - feasible) as f64 / st.relaxed as f64;
+    assert!(
+        per_relaxed <= 16.0,
+        "{per_relaxed:.1} solves per relaxed stack: the certificate probes did not close the bracket"
+    );
 }
 
 /// Unit vector `e_i`.
