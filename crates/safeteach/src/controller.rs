@@ -79,7 +79,10 @@ const VIOLATION_RTOL: f64 = 1e-9;
 
 /// Whether `u` violates the row `a·u ≤ b` beyond [`VIOLATION_RTOL`].
 fn row_violated(a: &Vec6, b: f64, u: &Vec6) -> bool {
-    a.dot(u) - b > VIOLATION_RTOL * (b.abs() + a.norm() * u.norm())
+    let excess = a.dot(u) - b;
+    // The tolerance is at least `VIOLATION_RTOL |b|` (rounding is monotone): only a row beyond
+    // that needs the two norms, and the answer is the same.
+    excess > VIOLATION_RTOL * b.abs() && excess > VIOLATION_RTOL * (b.abs() + a.norm() * u.norm())
 }
 
 /// The interval a joint's command may take: the effort interval `effort` and, after a first
