@@ -843,7 +843,7 @@ mod tests {
                         .failures
                         .iter()
                         .any(|u| matches!(u, safeteach_sim::truth::Unsafe::Intrusion(_)));
-                    match (intrusion, relaxed.first()) {
+                    let mut reason = match (intrusion, relaxed.first()) {
                         (true, Some(t)) => format!(
                             "{}; the obstacle rows were relaxed on {} steps from t = {t:.3} s \
                              (obstacle_relaxed): no command within the effort and rate limits \
@@ -853,7 +853,23 @@ mod tests {
                             relaxed.len()
                         ),
                         _ => safety.reason(),
+                    };
+                    // The steps beyond the arm's strength, as a fold over the samples.
+                    let beyond: Vec<f64> = s
+                        .iter()
+                        .filter(|x| x.record.flags.contains(StepFlag::BeyondStrength))
+                        .map(|x| x.record.time)
+                        .collect();
+                    if let (true, Some(a), Some(b)) = (intrusion, beyond.first(), beyond.last()) {
+                        reason += &format!(
+                            "; the estimated push was more than the arm can hold within its \
+                             effort limits on {} steps from t = {a:.3} s to {b:.3} s \
+                             (beyond_strength): no command within the limits resists it, and \
+                             nothing is guaranteed against it",
+                            beyond.len()
+                        );
                     }
+                    reason
                 },
             },
             passive,
@@ -863,8 +879,9 @@ mod tests {
     /// summary.json from what the writer keeps is, key for key and to the bit, the summary the
     /// full-memory path computes from every cycle kept whole: for the controller's cycles as
     /// the callback made them (a motion toward a sphere, constrained part of the way), for the
-    /// same cycles with a tank_limit and an effort_limit flag, a fault, a non-finite torque and
-    /// rate-limited steps written in (both verdicts fail) and a robot error ending the motion,
+    /// same cycles with a tank_limit, beyond_strength and effort_limit flags, a fault, a
+    /// non-finite torque and rate-limited steps written in (both verdicts fail) and a robot
+    /// error ending the motion,
     /// and for the plumbing law.
     #[test]
     fn summary_json_from_the_kept_cycles_is_the_full_memory_one() {
@@ -875,6 +892,9 @@ mod tests {
             let s = r.step.as_mut().unwrap();
             if k == 700 {
                 s.flags.insert(StepFlag::TankLimit);
+            }
+            if (650..=710).contains(&k) {
+                s.flags.insert(StepFlag::BeyondStrength);
             }
             if k % 97 == 0 {
                 s.flags.insert(StepFlag::EffortLimit);
@@ -960,6 +980,14 @@ mod tests {
                     assert!(
                         run.safe.reason.contains("fault:qp")
                             && run.safe.reason.contains("non-finite torque")
+                    );
+                    // Both routes name the push beyond the arm's strength in the passivity
+                    // verdict (61 flagged steps).
+                    assert!(
+                        run.passive.reason.contains("on 61 steps from")
+                            && run.passive.reason.contains("(beyond_strength)"),
+                        "{}",
+                        run.passive.reason
                     );
                     assert!(run.plant_failure_time_s.is_some());
                     assert!(
