@@ -129,38 +129,60 @@ impl PreparedShape {
 
     /// `φ`, `∇φ`, `∇²φ` at `p` (base frame).
     pub fn signed_distance(&self, p: &Vector3<f64>) -> SignedDistance {
+        self.evaluate(p, None).0
+    }
+
+    /// `φ`, `∇φ` and, without forming `H`, the curvature term `vᵀ H v` of the barrier's
+    /// derivative (40) for the velocity `v` (the returned `hessian` is left zero). The same
+    /// `H` as [`Self::signed_distance`]'s, to rounding.
+    pub fn along(&self, p: &Vector3<f64>, v: &Vector3<f64>) -> (SignedDistance, f64) {
+        self.evaluate(p, Some(v))
+    }
+
+    /// With `v`: `vᵀ H v` instead of `H`; without: `H` (and 0).
+    fn evaluate(&self, p: &Vector3<f64>, v: Option<&Vector3<f64>>) -> (SignedDistance, f64) {
         match self {
-            PreparedShape::Sphere { center, radius } => point_distance(center, p, *radius),
+            PreparedShape::Sphere { center, radius } => point_distance(center, p, *radius, v),
             PreparedShape::Plane { point, normal } => {
                 let phi = normal.dot(&(p - point));
-                SignedDistance {
+                let sd = SignedDistance {
                     phi,
                     normal: *normal,
                     hessian: Matrix3::zeros(),
                     distance: phi,
-                }
+                };
+                (sd, 0.0)
             }
             PreparedShape::Capsule { a, ab, l2, radius } => {
                 let t = ((p - a).dot(ab) / l2).clamp(0.0, 1.0);
-                let mut sd = point_distance(&(a + ab * t), p, *radius);
+                let (mut sd, mut vhv) = point_distance(&(a + ab * t), p, *radius, v);
                 if t > 0.0 && t < 1.0 {
                     // Beside the segment: the distance does not change along it.
                     let u = ab / l2.sqrt();
-                    sd.hessian -= u * u.transpose() / sd.distance.max(CURVATURE_FLOOR);
+                    let d = sd.distance.max(CURVATURE_FLOOR);
+                    match v {
+                        Some(v) => vhv -= u.dot(v).powi(2) / d,
+                        None => sd.hessian -= u * u.transpose() / d,
+                    }
                 }
-                sd
+                (sd, vhv)
             }
             PreparedShape::Cuboid {
                 center,
                 half_extents,
                 rotation,
-            } => box_distance(center, half_extents, rotation, p),
+            } => box_distance(center, half_extents, rotation, p, v),
         }
     }
 }
 
-/// Distance to a point `center`, less `radius`.
-fn point_distance(center: &Vector3<f64>, p: &Vector3<f64>, radius: f64) -> SignedDistance {
+/// Distance to a point `center`, less `radius`; with `v`, `vᵀ H v` in place of `H`.
+fn point_distance(
+    center: &Vector3<f64>,
+    p: &Vector3<f64>,
+    radius: f64,
+    v: Option<&Vector3<f64>>,
+) -> (SignedDistance, f64) {
     let dr = p - center;
     let d_raw = dr.norm();
     let (d, n) = if d_raw > D_FLOOR {
@@ -168,12 +190,19 @@ fn point_distance(center: &Vector3<f64>, p: &Vector3<f64>, radius: f64) -> Signe
     } else {
         (D_FLOOR, Vector3::z())
     };
-    SignedDistance {
+    let d = d.max(CURVATURE_FLOOR);
+    let (hessian, vhv) = match v {
+        // vᵀ (I − nnᵀ) v / d.
+        Some(v) => (Matrix3::zeros(), (v.norm_squared() - n.dot(v).powi(2)) / d),
+        None => ((Matrix3::identity() - n * n.transpose()) / d, 0.0),
+    };
+    let sd = SignedDistance {
         phi: d_raw - radius,
         normal: n,
-        hessian: (Matrix3::identity() - n * n.transpose()) / d.max(CURVATURE_FLOOR),
+        hessian,
         distance: d_raw,
-    }
+    };
+    (sd, vhv)
 }
 
 fn box_distance(
@@ -181,7 +210,8 @@ fn box_distance(
     e: &Vector3<f64>,
     r: &Matrix3<f64>,
     p: &Vector3<f64>,
-) -> SignedDistance {
+    v: Option<&Vector3<f64>>,
+) -> (SignedDistance, f64) {
     let (r, e) = (*r, *e);
     let x = r.transpose() * (p - center);
     let q = Vector3::from_fn(|i, _| x[i].clamp(-e[i], e[i]));
@@ -189,14 +219,31 @@ fn box_distance(
     let d = delta.norm();
     if d > 0.0 {
         let n = delta / d;
-        let p_out = Matrix3::from_diagonal(&delta.map(|c| if c != 0.0 { 1.0 } else { 0.0 }));
-        let h = (p_out - n * n.transpose()) / d.max(CURVATURE_FLOOR);
-        SignedDistance {
+        let df = d.max(CURVATURE_FLOOR);
+        let (hessian, vhv) = match v {
+            // In the box frame, w = Rᵀv: wᵀ (P_out − nnᵀ) w / d.
+            Some(v) => {
+                let w = r.transpose() * v;
+                let out: f64 = (0..3)
+                    .filter(|&i| delta[i] != 0.0)
+                    .map(|i| w[i] * w[i])
+                    .sum();
+                (Matrix3::zeros(), (out - n.dot(&w).powi(2)) / df)
+            }
+            None => {
+                let p_out =
+                    Matrix3::from_diagonal(&delta.map(|c| if c != 0.0 { 1.0 } else { 0.0 }));
+                let h = (p_out - n * n.transpose()) / df;
+                (r * h * r.transpose(), 0.0)
+            }
+        };
+        let sd = SignedDistance {
             phi: d,
             normal: r * n,
-            hessian: r * h * r.transpose(),
+            hessian,
             distance: d,
-        }
+        };
+        (sd, vhv)
     } else {
         // Inside: the nearest face (the first of equals).
         let mut k = 0;
@@ -208,12 +255,13 @@ fn box_distance(
         let gap = e[k] - x[k].abs();
         let mut n = Vector3::zeros();
         n[k] = if x[k] >= 0.0 { 1.0 } else { -1.0 };
-        SignedDistance {
+        let sd = SignedDistance {
             phi: -gap,
             normal: r * n,
             hessian: Matrix3::zeros(),
             distance: -gap,
-        }
+        };
+        (sd, 0.0)
     }
 }
 
@@ -233,12 +281,12 @@ fn geometry(
     rho: &Vector3<f64>,
     v: &Vector3<f64>,
 ) -> Geometry {
-    let sd = o.signed_distance(rho);
+    let (sd, vhv) = o.along(rho, v);
     let s = sd.phi - body_radius;
     let v_rel = sd.normal.dot(v);
     let h = s.signum() * (2.0 * a_br * s.abs()).sqrt() + v_rel;
     let root_floor = (2.0 * a_br * s.abs().max(S_FLOOR)).sqrt();
-    let drift = a_br * v_rel / root_floor + v.dot(&(sd.hessian * v));
+    let drift = a_br * v_rel / root_floor + vhv;
     Geometry { sd, s, h, drift }
 }
 
@@ -472,6 +520,50 @@ mod tests {
                 _ => 1,
             };
             assert_eq!(checked.len(), want, "{o:?}: regions {checked:?}");
+        }
+    }
+
+    /// The rows' curvature term `vᵀ H v`, formed without `H` (`PreparedShape::along`), is
+    /// `vᵀ (H v)` of the Hessian that `signed_distance` gives (itself checked against finite
+    /// differences above), at every point of every shape and region, inside and outside, for
+    /// velocities of either sign and the floors (a point on a sphere's centre, on a capsule's
+    /// axis, on a box's corner): equal to 1e-12 relative to `|v|² / max(d, 1 mm)`, rounding of
+    /// a few products. Otherwise `φ`, `n` and the distance are the same bits.
+    #[test]
+    fn the_curvature_along_v_is_that_of_the_hessian() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for o in shapes() {
+            let prepared = PreparedShape::new(&o);
+            let mut pts = points(&o);
+            match o {
+                Obstacle::Sphere(sp) => pts.push(Vector3::from(sp.center)),
+                Obstacle::Capsule(c) => pts.push((Vector3::from(c.a) + Vector3::from(c.b)) * 0.5),
+                Obstacle::Cuboid(b) => pts.push(
+                    Vector3::from(b.center) + b.rotation_matrix() * Vector3::from(b.half_extents),
+                ),
+                Obstacle::Plane(_) => {}
+            }
+            for p in pts {
+                let v = Vector3::new(next(), next(), next()) * 0.8;
+                let full = prepared.signed_distance(&p);
+                let (fast, vhv) = prepared.along(&p, &v);
+                let want = v.dot(&(full.hessian * v));
+                let scale = v.norm_squared() / full.distance.abs().max(CURVATURE_FLOOR);
+                assert!(
+                    (vhv - want).abs() <= 1e-12 * scale.max(1e-300),
+                    "{o:?} at {p}: vᵀHv {vhv} against {want}"
+                );
+                assert_eq!(
+                    (fast.phi, fast.normal, fast.distance),
+                    (full.phi, full.normal, full.distance)
+                );
+            }
         }
     }
 
