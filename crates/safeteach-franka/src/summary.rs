@@ -713,6 +713,11 @@ mod tests {
             prev = a;
         }
         let delta = settings.tank.lower_bound;
+        // The steps beyond the arm's strength, as a fold over the samples (both verdicts).
+        let mut beyond = safeteach_sim::summary::BeyondStrength::default();
+        for x in s {
+            beyond.push(&x.record);
+        }
         let passive = if !controller {
             Verdict {
                 value: false,
@@ -746,10 +751,6 @@ mod tests {
                             && x.record.flags.contains(StepFlag::TorqueLimitActive)
                     })
                     .count();
-                let mut beyond = safeteach_sim::summary::BeyondStrength::default();
-                for x in s {
-                    beyond.push(&x.record);
-                }
                 reasons.push(safeteach_sim::summary::tank_limit_reason(
                     s[k].record.time,
                     count,
@@ -854,20 +855,8 @@ mod tests {
                         ),
                         _ => safety.reason(),
                     };
-                    // The steps beyond the arm's strength, as a fold over the samples.
-                    let beyond: Vec<f64> = s
-                        .iter()
-                        .filter(|x| x.record.flags.contains(StepFlag::BeyondStrength))
-                        .map(|x| x.record.time)
-                        .collect();
-                    if let (true, Some(a), Some(b)) = (intrusion, beyond.first(), beyond.last()) {
-                        reason += &format!(
-                            "; the estimated push was more than the arm can hold within its \
-                             effort limits on {} steps from t = {a:.3} s to {b:.3} s \
-                             (beyond_strength): no command within the limits resists it, and \
-                             nothing is guaranteed against it",
-                            beyond.len()
-                        );
+                    if intrusion {
+                        reason += &beyond.reason();
                     }
                     reason
                 },

@@ -1,7 +1,8 @@
 //! The inverse of a small square matrix by Gauss–Jordan elimination with partial pivoting, on
 //! the augmented matrix `[A | I]` held in fixed-size arrays: the operational space of a
-//! six-joint arm needs `J⁻¹` every step, and the fixed-size loops below run in about half the
-//! time of a general LU factorisation followed by `n` triangular solve pairs, with the same
+//! six-joint arm needs `J⁻¹` every step, and the fixed-size loops below took about two thirds
+//! of the time of nalgebra's LU factorisation and inverse for a 6×6 (300 against 450 ns on a
+//! loaded 2-core VM; `operational_space/panda6` 578 → 493–540 ns, BENCHMARKS.md), with the same
 //! pivoting (the row of the largest magnitude in the column) and therefore the same stability
 //! in practice (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., §14.4:
 //! Gauss–Jordan with partial pivoting is forward stable for an inverse, like LU).
