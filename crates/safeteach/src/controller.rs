@@ -157,6 +157,9 @@ struct StepState {
 }
 
 impl StepState {
+    // Inlined into `step`, so that the state is written in place rather than built elsewhere
+    // and copied (~2.3 kB).
+    #[inline]
     fn new(time: f64) -> Self {
         let z = Vec6::zeros();
         Self {
@@ -180,6 +183,27 @@ impl StepState {
             tau_ns: [0.0; MAX_JOINTS],
             p_ns: 0.0,
         }
+    }
+}
+
+/// The QP part of the record: the status, rows, active rows, iterations and KKT residual of
+/// the projection that decided the command.
+fn qp_record<const NV: usize>(
+    p: &Prioritized,
+    sol: &QpSolution<NV, QP_CAPACITY>,
+    rows: usize,
+) -> QpRecord {
+    let kkt = sol
+        .residuals
+        .stationarity
+        .max(sol.residuals.primal)
+        .max(sol.residuals.complementarity);
+    QpRecord {
+        status: p.status,
+        rows,
+        active: sol.active.as_slice().len(),
+        iterations: sol.iterations,
+        kkt,
     }
 }
 
@@ -1076,9 +1100,10 @@ impl<const N: usize> Controller<N> {
         let pa =
             self.qp
                 .solve_prioritized(&kd, &self.force_a[..n_tool], &self.force_b[..n_tool], 0);
-        let sol = *self.qp.solution();
+        // The solutions are read in place (each is ~1.7 kB: its multipliers and active set).
+        let sol = self.qp.solution();
         if !matches!(pa.status, QpStatus::Solved) {
-            self.record_qp(&pa, &sol, n_tool);
+            self.state.rec.qp = qp_record(&pa, sol, n_tool);
             return Err(FaultReason::Qp);
         }
         let u_a = sol.u;
@@ -1093,8 +1118,8 @@ impl<const N: usize> Controller<N> {
             && limit_rows.any(|i| row_violated(&self.rows_a[i], self.rows_b[i], &u_a)))
             || sphere_rows.any(|i| row_violated(&self.rows_a[i], self.rows_b[i], &u_a))
         {
-            let l = self.data.mass_chol;
-            let linv = self.data.mass_chol_inv;
+            let l = &self.data.mass_chol;
+            let linv = &self.data.mass_chol_inv;
             let exact = matches!(
                 self.settings.form,
                 DynamicsForm::Exact | DynamicsForm::Exact6
@@ -1139,9 +1164,9 @@ impl<const N: usize> Controller<N> {
                 &self.limit_b[..m],
                 nh,
             );
-            let solb = *self.qp_limits.solution();
+            let solb = self.qp_limits.solution();
             if !matches!(pb.status, QpStatus::Solved) {
-                self.record_qp(&pb, &solb, m);
+                self.state.rec.qp = qp_record(&pb, solb, m);
                 return Err(FaultReason::Qp);
             }
             dtau = l * solb.u;
@@ -1172,11 +1197,11 @@ impl<const N: usize> Controller<N> {
             }
         }
         self.timing.qp_ns = clock.elapsed().as_nanos().min(u32::MAX as u128) as u32;
-        match &sol_b {
-            Some(solb) => self.record_qp(&p, solb, m),
-            None => self.record_qp(&p, &sol, 0),
-        }
         let rec = &mut self.state.rec;
+        rec.qp = match sol_b {
+            Some(solb) => qp_record(&p, solb, m),
+            None => qp_record(&p, sol, 0),
+        };
         rec.hard_relaxation = p.hard_relaxation;
         rec.safety_relaxation = p.safety_relaxation;
         if p.hard_relaxation > 0.0 {
@@ -1202,28 +1227,6 @@ impl<const N: usize> Controller<N> {
         st.u = u;
         st.du = u - kd;
         Ok(())
-    }
-
-    /// The QP part of the record: the status, rows, active rows, iterations and KKT residual of
-    /// the projection that decided the command.
-    fn record_qp<const NV: usize>(
-        &mut self,
-        p: &Prioritized,
-        sol: &QpSolution<NV, QP_CAPACITY>,
-        rows: usize,
-    ) {
-        let kkt = sol
-            .residuals
-            .stationarity
-            .max(sol.residuals.primal)
-            .max(sol.residuals.complementarity);
-        self.state.rec.qp = QpRecord {
-            status: p.status,
-            rows,
-            active: sol.active.as_slice().len(),
-            iterations: sol.iterations,
-            kkt,
-        };
     }
 
     /// Stage 6, booking the correction: the paper's correction `Δu_A = u_A − k^d` split into the

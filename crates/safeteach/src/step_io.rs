@@ -158,6 +158,7 @@ impl StepRecord {
     /// A record with nothing computed yet (what a step fills stage by stage; also the record
     /// of a cycle that ran no controller step, such as the robot's plumbing law).
     #[doc(hidden)]
+    #[inline]
     pub fn empty(time: f64) -> Self {
         let z = Vec6::zeros();
         Self {
