@@ -26,7 +26,10 @@ pub mod spatial;
 mod urdf;
 
 pub use algorithm::aba::forward_dynamics;
-pub use algorithm::cholesky::{cholesky_factor, cholesky_solve, lower_inverse, mass_inverse_times};
+pub use algorithm::cholesky::{
+    cholesky_factor, cholesky_solve, gram, lower_gram, lower_inverse, lower_mul, lower_tr_mul,
+    mass_inverse_times,
+};
 pub use algorithm::coriolis::coriolis_matrix;
 pub use algorithm::crba::mass_matrix;
 pub use algorithm::jacobian::{jacobian_time_variation, tool_jacobian, tool_jacobian_dot_qd};

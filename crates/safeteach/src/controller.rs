@@ -43,7 +43,7 @@ use crate::tank::{correction_power, dissipated_power, stiffness_power, Tank, Tan
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::{ControllerError, MAX_JOINTS};
 use nalgebra::{SMatrix, UnitQuaternion, Vector3};
-use safeteach_dynamics::algorithm::cholesky::mass_inverse_times;
+use safeteach_dynamics::algorithm::cholesky::{lower_gram, lower_mul, mass_inverse_times};
 use safeteach_dynamics::algorithm::operational_space::ILL_CONDITIONED;
 use safeteach_dynamics::{
     compute_all_terms, compute_control_terms, damped_inverse, forward_kinematics,
@@ -1019,7 +1019,7 @@ impl<const N: usize> Controller<N> {
             let robust = self.torque_error.iter().any(|x| *x > 0.0);
             let minv = if robust {
                 let li = &self.data.mass_chol_inv;
-                li.tr_mul(li)
+                lower_gram(li)
             } else {
                 JointMat::<N>::identity()
             };
@@ -1149,7 +1149,7 @@ impl<const N: usize> Controller<N> {
                         0 => self.data.jacobian.fixed_rows::<3>(0).tr_mul(&dr),
                         k => self.protected_jlin[k - 1].tr_mul(&dr),
                     };
-                    -(linv * w)
+                    -lower_mul(linv, &w)
                 } else {
                     // a Δu with Δu = J⁻ᵀ Δτ = J⁻ᵀ L y: (Lᵀ J⁻¹ aᵀ) · y.
                     l.tr_mul(&(self.data.jacobian_inverse * a))
@@ -1169,7 +1169,7 @@ impl<const N: usize> Controller<N> {
                 self.state.rec.qp = qp_record(&pb, solb, m);
                 return Err(FaultReason::Qp);
             }
-            dtau = l * solb.u;
+            dtau = lower_mul(l, &solb.u);
             let du = self.data.jacobian_inverse.tr_mul(&dtau);
             u = u_a + du;
             p = pb;

@@ -59,12 +59,7 @@ mod tests {
     #[test]
     fn the_inverse_matches_lu_and_gives_the_identity() {
         let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rnd = || super::super::test_uniform(&mut seed);
         for case in 0..200 {
             let mut a = Matrix6::from_fn(|_, _| rnd());
             // Grade the columns to raise the condition number with the case.

@@ -10,7 +10,10 @@
 //! The controller needs `M_ξ⁻¹ C_ξ ξ̇`, which simplifies to `J M⁻¹ C q̇ − J̇ q̇` (no matrix `C`,
 //! no `J⁻¹`): that is what the exact safety constraint uses.
 
-use super::cholesky::{back_substitute, cholesky_in_place, forward_substitute, lower_inverse};
+use super::cholesky::{
+    back_substitute, cholesky_in_place, forward_substitute, gram, lower_gram, lower_inverse,
+    lower_mul, lower_tr_mul,
+};
 use super::gauss_jordan::gauss_jordan_inverse;
 use crate::{Data, Mat6, Model, Vec6};
 use nalgebra::{SMatrix, SVector};
@@ -50,6 +53,34 @@ fn norm1<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>) -> f64 {
     (0..C).map(|c| a.column(c).abs().sum()).fold(0.0, f64::max)
 }
 
+/// `M_ξ = J⁻ᵀ M J⁻¹` (13) as `Zᵀ Z` with `Z = Lᵀ J⁻¹` (`M = L Lᵀ`): symmetric and positive
+/// semidefinite by construction, and with `L` triangular and only one triangle of `ZᵀZ`
+/// formed, 252 multiply-adds instead of the 432 of two full 6 × 6 products (`l` is read as the
+/// lower triangle of a 6 × 6 factor; for any other `N` this is not called).
+fn congruence_by_factor<const N: usize>(l: &SMatrix<f64, N, N>, jinv: &Mat6) -> Mat6 {
+    let mut z = [[0.0; 6]; 6];
+    for (i, zi) in z.iter_mut().enumerate() {
+        for k in i..6 {
+            let lki = l[(k, i)];
+            for (c, zic) in zi.iter_mut().enumerate() {
+                *zic += lki * jinv[(k, c)];
+            }
+        }
+    }
+    let mut mxi = Mat6::zeros();
+    for r in 0..6 {
+        for c in r..6 {
+            let mut acc = 0.0;
+            for zk in &z {
+                acc += zk[r] * zk[c];
+            }
+            mxi[(r, c)] = acc;
+            mxi[(c, r)] = acc;
+        }
+    }
+    mxi
+}
+
 /// Sets the outputs that need `J⁻¹` or `M_ξ` to zero; `M_ξ⁻¹` and `M_ξ⁻¹ C_ξ ξ̇` (which need
 /// neither) are zeroed too when the mass matrix has no factor, and kept otherwise.
 fn clear<const N: usize>(
@@ -86,10 +117,10 @@ pub fn operational_space<const N: usize>(
     }
     let li = data.mass_chol_inv;
     // X = L⁻¹ Jᵀ, so M_ξ⁻¹ = J M⁻¹ Jᵀ = Xᵀ X (19), symmetric by construction.
-    let x: SMatrix<f64, N, 6> = li * data.jacobian.transpose();
-    data.mxi_inv = x.tr_mul(&x);
+    let x: SMatrix<f64, N, 6> = lower_mul(&li, &data.jacobian.transpose());
+    data.mxi_inv = gram(&x);
     // M_ξ⁻¹ C_ξ ξ̇ = J M⁻¹ C q̇ − J̇ q̇.
-    let mc: SVector<f64, N> = li.tr_mul(&(li * data.coriolis_qd));
+    let mc: SVector<f64, N> = lower_tr_mul(&li, &lower_mul(&li, &data.coriolis_qd));
     data.mxi_inv_cxi_xid = data.jacobian * mc - data.jdot_qd;
 
     let cond;
@@ -102,14 +133,13 @@ pub fn operational_space<const N: usize>(
         if cond.is_nan() || cond > SINGULAR {
             return clear(data, OperationalSpaceStatus::Singular);
         }
-        let m = Mat6::from_fn(|r, c| data.mass[(r, c)]);
         let jinv_t = jinv.transpose();
-        let mxi = jinv_t * m * jinv;
-        data.mxi = (mxi + mxi.transpose()) * 0.5;
+        data.mxi = congruence_by_factor(&data.mass_chol, &jinv);
         let g = Vec6::from_fn(|r, _| data.gravity[r]);
         data.gxi = jinv_t * g;
         data.jacobian_inverse = SMatrix::from_fn(|r, c| jinv[(r, c)]);
         if full {
+            let m = Mat6::from_fn(|r, c| data.mass[(r, c)]);
             let cm = Mat6::from_fn(|r, c| data.coriolis[(r, c)]);
             let jd = Mat6::from_fn(|r, c| data.jdot[(r, c)]);
             data.cxi = jinv_t * (cm - m * jinv * jd) * jinv;
@@ -125,7 +155,7 @@ pub fn operational_space<const N: usize>(
         }
         let mut lci = Mat6::zeros();
         lower_inverse(&lc, &mut lci);
-        let lam = lci.tr_mul(&lci);
+        let lam = lower_gram(&lci);
         let cond_lambda = norm1(&data.mxi_inv) * norm1(&lam);
         if cond_lambda.is_nan() || cond_lambda > SINGULAR {
             return clear(data, OperationalSpaceStatus::Singular);
@@ -133,12 +163,12 @@ pub fn operational_space<const N: usize>(
         // The Jacobian's own condition, comparable with the square case's: √κ₁(J Jᵀ) (κ₂(J)
         // = √κ₂(J Jᵀ), and the 1-norm estimate is within a factor 6 of the 2-norm one).
         // κ(M_ξ⁻¹) above carries the mass matrix's spread too (~10³ more on a Panda).
-        let jjt = data.jacobian * data.jacobian.transpose();
+        let jjt = gram(&data.jacobian.transpose());
         let mut ljj = Mat6::zeros();
         cond = if cholesky_in_place(&jjt, &mut ljj) {
             let mut lji = Mat6::zeros();
             lower_inverse(&ljj, &mut lji);
-            let inv = lji.tr_mul(&lji);
+            let inv = lower_gram(&lji);
             (norm1(&jjt) * norm1(&inv)).sqrt()
         } else {
             f64::INFINITY
@@ -148,7 +178,7 @@ pub fn operational_space<const N: usize>(
         }
         data.mxi = (lam + lam.transpose()) * 0.5;
         // J̄ = M⁻¹ Jᵀ Λ = L⁻ᵀ X Λ.
-        let minv_jt = li.tr_mul(&x);
+        let minv_jt = lower_tr_mul(&li, &x);
         let jbar = minv_jt * data.mxi;
         data.gxi = jbar.tr_mul(&data.gravity);
         data.nullspace = SMatrix::identity() - data.jacobian.tr_mul(&jbar.transpose());
@@ -213,4 +243,36 @@ pub fn damped_inverse<const N: usize>(data: &mut Data<N>, max_condition: f64) ->
     data.mxi = (lam + lam.transpose()) * 0.5;
     data.gxi = x * data.gravity;
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `M_ξ = ZᵀZ`, `Z = LᵀJ⁻¹`, equals the product `J⁻ᵀ M J⁻¹` of (13) to rounding, on random
+    /// well-conditioned `J` and random positive definite `M = LLᵀ`, and is symmetric to the bit.
+    #[test]
+    fn the_congruence_by_the_factor_is_j_inv_t_m_j_inv() {
+        let mut seed = 7u64;
+        let mut rnd = || super::super::test_uniform(&mut seed);
+        for _ in 0..100 {
+            let mut l = Mat6::from_fn(|r, c| if r >= c { rnd() } else { 0.0 });
+            for i in 0..6 {
+                l[(i, i)] = 1.0 + l[(i, i)].abs();
+            }
+            let jinv = Mat6::identity() * 2.0 + Mat6::from_fn(|_, _| 0.3 * rnd());
+            let m = l * l.transpose();
+            let reference = jinv.transpose() * m * jinv;
+            let ours = congruence_by_factor(&l, &jinv);
+            // Both are two stages of sums of at most six products (ours L then Z, the reference
+            // M J⁻¹ then J⁻ᵀ(·), and M = LLᵀ formed once more), each stage within 6ε of the
+            // sum of its terms' magnitudes: entry-wise within 4 · 6ε |J⁻¹|ᵀ|L||L|ᵀ|J⁻¹| of the
+            // exact value each, so apart by twice that at most.
+            let abs = |a: &Mat6| a.map(f64::abs);
+            let bound = abs(&jinv).transpose() * abs(&l) * abs(&l).transpose() * abs(&jinv);
+            let tol = 2.0 * 4.0 * 6.0 * f64::EPSILON * bound.amax();
+            assert!((ours - reference).amax() <= tol);
+            assert_eq!(ours, ours.transpose());
+        }
+    }
 }
