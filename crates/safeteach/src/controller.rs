@@ -43,7 +43,9 @@ use crate::tank::{correction_power, dissipated_power, stiffness_power, Tank, Tan
 use crate::variation::{damping_variation, is_force_only, stiffness_variation};
 use crate::{ControllerError, MAX_JOINTS};
 use nalgebra::{SMatrix, UnitQuaternion, Vector3};
-use safeteach_dynamics::algorithm::cholesky::{lower_gram, lower_mul, mass_inverse_times};
+use safeteach_dynamics::algorithm::cholesky::{
+    lower_gram, lower_mul, lower_tr_mul, mass_inverse_times,
+};
 use safeteach_dynamics::algorithm::operational_space::ILL_CONDITIONED;
 use safeteach_dynamics::{
     compute_all_terms, compute_control_terms, damped_inverse, forward_kinematics,
@@ -270,8 +272,9 @@ pub struct Controller<const N: usize> {
     limit_b: [f64; QP_CAPACITY],
     /// The protected spheres besides the tool (`Controller::protect`).
     protected: Vec<Protected<N>>,
-    /// `J_lin` (3 × N) of each protected sphere's centre at the current step.
-    protected_jlin: [SMatrix<f64, 3, N>; MAX_PROTECTED],
+    /// `L⁻¹ J_p,linᵀ` (N × 3) of each protected sphere's centre at the current step: the
+    /// limits' projection's barrier rows in `y` are `−(L⁻¹ J_p,linᵀ) Δρ`.
+    protected_y: [SMatrix<f64, N, 3>; MAX_PROTECTED],
     /// The barrier state of each protected sphere's centre at the current step (the first
     /// `protected.len()` entries).
     point_states: [BarrierState; MAX_PROTECTED],
@@ -407,7 +410,7 @@ impl<const N: usize> Controller<N> {
             limit_a: [JointVec::<N>::zeros(); QP_CAPACITY],
             limit_b: [0.0; QP_CAPACITY],
             protected: Vec::new(),
-            protected_jlin: [SMatrix::zeros(); MAX_PROTECTED],
+            protected_y: [SMatrix::zeros(); MAX_PROTECTED],
             point_states: [BarrierState::zeros(); MAX_PROTECTED],
             n_barrier: 0,
             obstacle_dr: [Vector3::zeros(); MAX_BARRIER_ROWS],
@@ -921,9 +924,11 @@ impl<const N: usize> Controller<N> {
             for (k, p) in self.protected.iter().enumerate() {
                 let pk = point_kinematics(&self.model, &self.data, &p.frame, &p.offset);
                 let jlin: SMatrix<f64, 3, N> = pk.jacobian.fixed_rows::<3>(0).into_owned();
-                let minv_jlin_t: SMatrix<f64, N, 3> =
-                    mass_inverse_times(&self.data, &jlin.transpose());
-                self.protected_jlin[k] = jlin;
+                // M⁻¹ J_p,linᵀ = L⁻ᵀ (L⁻¹ J_p,linᵀ), the inner product kept for stage B.
+                let li = &self.data.mass_chol_inv;
+                let y = lower_mul(li, &jlin.transpose());
+                let minv_jlin_t: SMatrix<f64, N, 3> = lower_tr_mul(li, &y);
+                self.protected_y[k] = y;
                 self.point_states[k] = BarrierState {
                     rho: pk.position,
                     v: pk.velocity.fixed_rows::<3>(0).into_owned(),
@@ -1142,14 +1147,15 @@ impl<const N: usize> Controller<N> {
                     };
                     linv.column(j) * sign
                 } else if exact {
-                    // a Δu = −Δρᵀ Δv̇ = −Δρᵀ J_lin L⁻ᵀ y = −(L⁻¹ J_linᵀ Δρ) · y.
+                    // a Δu = −Δρᵀ Δv̇ = −Δρᵀ J_lin L⁻ᵀ y = −((L⁻¹ J_linᵀ) Δρ) · y.
                     let dr = self.obstacle_dr[i - nh];
-                    // (L⁻¹ is at hand: a product instead of one substitution per row.)
-                    let w = match self.row_point[i - nh] {
-                        0 => self.data.jacobian.fixed_rows::<3>(0).tr_mul(&dr),
-                        k => self.protected_jlin[k - 1].tr_mul(&dr),
-                    };
-                    -lower_mul(linv, &w)
+                    match self.row_point[i - nh] {
+                        // The tool: L⁻¹ (J_linᵀ Δρ), one row per obstacle (forming L⁻¹ J_linᵀ
+                        // would cost as much as three rows).
+                        0 => -lower_mul(linv, &self.data.jacobian.fixed_rows::<3>(0).tr_mul(&dr)),
+                        // A protected sphere: its L⁻¹ J_p,linᵀ is at hand from stage 4.
+                        k => -(self.protected_y[k - 1] * dr),
+                    }
                 } else {
                     // a Δu with Δu = J⁻ᵀ Δτ = J⁻ᵀ L y: (Lᵀ J⁻¹ aᵀ) · y.
                     l.tr_mul(&(self.data.jacobian_inverse * a))
