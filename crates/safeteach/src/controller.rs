@@ -1129,24 +1129,27 @@ impl<const N: usize> Controller<N> {
                 self.settings.form,
                 DynamicsForm::Exact | DynamicsForm::Exact6
             );
-            for i in 0..m {
-                let (a, b) = (self.rows_a[i], self.rows_b[i]);
-                let rhs = b - a.dot(&u_a);
-                let coef: JointVec<N> = if i < nh {
-                    // ±(Jᵀ)_j · Δu = ±Δτ_j = ±(L y)_j.
-                    let j = i / 2;
-                    let sign = if i.is_multiple_of(2) { 1.0 } else { -1.0 };
-                    l.row(j).transpose() * sign
-                } else if i >= nh + n_obst {
-                    // ±Δq̈_j = ±(L⁻ᵀ y)_j = ±(L⁻¹ e_j) · y.
-                    let j = (i - nh - n_obst) / 2;
-                    let sign = if (i - nh - n_obst).is_multiple_of(2) {
-                        1.0
-                    } else {
-                        -1.0
-                    };
-                    linv.column(j) * sign
-                } else if exact {
+            // The hard and the joint-limit rows come in pairs ±a (upper and lower bound): one
+            // product a·u_A per pair (−a·u_A is its exact negation).
+            let mut pair = |i: usize, coef: JointVec<N>| {
+                let au = self.rows_a[i].dot(&u_a);
+                self.limit_a[i] = coef;
+                self.limit_b[i] = self.rows_b[i] - au;
+                self.limit_a[i + 1] = -coef;
+                self.limit_b[i + 1] = self.rows_b[i + 1] + au;
+            };
+            // ±(Jᵀ)_j · Δu = ±Δτ_j = ±(L y)_j.
+            for j in 0..nh / 2 {
+                pair(2 * j, l.row(j).transpose());
+            }
+            // ±Δq̈_j = ±(L⁻ᵀ y)_j = ±(L⁻¹ e_j) · y.
+            for j in 0..(m - nh - n_obst) / 2 {
+                pair(nh + n_obst + 2 * j, linv.column(j).into_owned());
+            }
+            for i in nh..nh + n_obst {
+                let a = self.rows_a[i];
+                self.limit_b[i] = self.rows_b[i] - a.dot(&u_a);
+                self.limit_a[i] = if exact {
                     // a Δu = −Δρᵀ Δv̇ = −Δρᵀ J_lin L⁻ᵀ y = −((L⁻¹ J_linᵀ) Δρ) · y.
                     let dr = self.obstacle_dr[i - nh];
                     match self.row_point[i - nh] {
@@ -1160,8 +1163,6 @@ impl<const N: usize> Controller<N> {
                     // a Δu with Δu = J⁻ᵀ Δτ = J⁻ᵀ L y: (Lᵀ J⁻¹ aᵀ) · y.
                     l.tr_mul(&(self.data.jacobian_inverse * a))
                 };
-                self.limit_a[i] = coef;
-                self.limit_b[i] = rhs;
             }
             self.last_rows_b = m;
             let pb = self.qp_limits.solve_prioritized(

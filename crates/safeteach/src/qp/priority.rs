@@ -301,9 +301,11 @@ impl<const NV: usize, const MAX: usize> QpWorkspace<NV, MAX> {
     ) -> bool {
         let sol = &self.sol;
         let c = 2.0 * (sol.u.abs().sum() + k.abs().sum());
+        // The inequality first: it holds for almost every row, and the search of the active
+        // set (up to NV entries) is then not needed.
         (0..hi).all(|i| {
-            sol.active.contains(i)
-                || a[i].dot(&sol.u) - rb[i] <= FEAS_TOL * (rb[i].abs() + c * norm[i])
+            a[i].dot(&sol.u) - rb[i] <= FEAS_TOL * (rb[i].abs() + c * norm[i])
+                || sol.active.contains(i)
         })
     }
 }
