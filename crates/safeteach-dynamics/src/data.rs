@@ -79,6 +79,9 @@ pub struct Data<const N: usize> {
     pub jacobian_condition: f64,
     /// `M_ξ⁻¹ = J M⁻¹ Jᵀ`, eq. (19) — `operational_space`.
     pub mxi_inv: Mat6,
+    /// `M⁻¹ Jᵀ = L⁻ᵀ(L⁻¹Jᵀ)` (N × 6), valid where `mass_chol_ok`, also at a singular `J` —
+    /// `operational_space`.
+    pub minv_jt: SMatrix<f64, N, 6>,
     /// `M_ξ = J⁻ᵀ M J⁻¹`, eq. (13) (the Λ of Khatib for N ≠ 6) — `operational_space`.
     pub mxi: Mat6,
     /// `C_ξ = J⁻ᵀ (C − M J⁻¹ J̇) J⁻¹`, eq. (14) (Khatib's `Λ (J M⁻¹ C − J̇) J̄` for N ≠ 6), only
@@ -133,6 +136,7 @@ impl<const N: usize> Data<N> {
             jacobian_inverse: SMatrix::zeros(),
             jacobian_condition: f64::INFINITY,
             mxi_inv: Mat6::zeros(),
+            minv_jt: SMatrix::zeros(),
             mxi: Mat6::zeros(),
             cxi: Mat6::zeros(),
             gxi: z6,

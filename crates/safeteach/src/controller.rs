@@ -1010,12 +1010,9 @@ impl<const N: usize> Controller<N> {
         }
         self.n_barrier = r;
         // 3. Joint-limit rows: q̈ = B u + q̈₀, B = M⁻¹Jᵀ, q̈₀ = M⁻¹(τ̂_ext − JᵀF̂_ext − C q̇ + τ_ns).
-        // B's linear columns are M⁻¹J_linᵀ = Pᵀ, which the barrier state holds already; only
-        // the angular ones are solved for here.
+        // B is `operational_space`'s M⁻¹Jᵀ.
         if let Some(lim) = &self.limits {
-            let b_ang: nalgebra::SMatrix<f64, N, 3> =
-                mass_inverse_times(&self.data, &jac.fixed_rows::<3>(3).transpose());
-            let p = &bs.lin_per_torque;
+            let minv_jt = &self.data.minv_jt;
             let qdd0 = mass_inverse_times(
                 &self.data,
                 &(tau_hat - jt_fext - self.data.coriolis_qd + tau_ns),
@@ -1040,7 +1037,7 @@ impl<const N: usize> Controller<N> {
                 };
                 let (lo, hi, h) = lim.acceleration_bounds(j, q[j], qd[j], margin, s.robust_gamma);
                 h_min = h_min.min(h);
-                let row = Vec6::from_fn(|i, _| if i < 3 { p[(i, j)] } else { b_ang[(j, i - 3)] });
+                let row: Vec6 = minv_jt.row(j).transpose();
                 self.rows_a[n] = row;
                 self.rows_b[n] = hi - qdd0[j];
                 self.rows_a[n + 1] = -row;

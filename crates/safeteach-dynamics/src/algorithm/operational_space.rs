@@ -91,6 +91,7 @@ fn clear<const N: usize>(
     data.mxi.fill(0.0);
     if status == OperationalSpaceStatus::MassNotFactored {
         data.mxi_inv.fill(0.0);
+        data.minv_jt.fill(0.0);
         data.mxi_inv_cxi_xid.fill(0.0);
     }
     data.cxi.fill(0.0);
@@ -105,7 +106,7 @@ fn clear<const N: usize>(
 /// `jacobian_time_variation`), `mass_matrix` + `cholesky_factor`, `coriolis_qd` and `gravity`;
 /// with `full` also `jacobian_time_variation` and `coriolis_matrix`, and then fills `cxi`
 /// (for N ≠ 6 Khatib's `Λ (J M⁻¹ C − J̇) J̄`).
-/// Fills `mxi_inv`, `mxi`, `gxi`, `mxi_inv_cxi_xid`, `jacobian_inverse`, `jacobian_condition`,
+/// Fills `mxi_inv`, `minv_jt`, `mxi`, `gxi`, `mxi_inv_cxi_xid`, `jacobian_inverse`, `jacobian_condition`,
 /// `nullspace`, `os_status`, and returns the status.
 pub fn operational_space<const N: usize>(
     _model: &Model<N>,
@@ -119,6 +120,7 @@ pub fn operational_space<const N: usize>(
     // X = L⁻¹ Jᵀ, so M_ξ⁻¹ = J M⁻¹ Jᵀ = Xᵀ X (19), symmetric by construction.
     let x: SMatrix<f64, N, 6> = lower_mul(&li, &data.jacobian.transpose());
     data.mxi_inv = gram(&x);
+    data.minv_jt = lower_tr_mul(&li, &x);
     // M_ξ⁻¹ C_ξ ξ̇ = J M⁻¹ C q̇ − J̇ q̇.
     let mc: SVector<f64, N> = lower_tr_mul(&li, &lower_mul(&li, &data.coriolis_qd));
     data.mxi_inv_cxi_xid = data.jacobian * mc - data.jdot_qd;
@@ -178,7 +180,7 @@ pub fn operational_space<const N: usize>(
         }
         data.mxi = (lam + lam.transpose()) * 0.5;
         // J̄ = M⁻¹ Jᵀ Λ = L⁻ᵀ X Λ.
-        let minv_jt = lower_tr_mul(&li, &x);
+        let minv_jt = data.minv_jt;
         let jbar = minv_jt * data.mxi;
         data.gxi = jbar.tr_mul(&data.gravity);
         data.nullspace = SMatrix::identity() - data.jacobian.tr_mul(&jbar.transpose());

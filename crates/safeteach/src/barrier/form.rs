@@ -14,7 +14,6 @@
 use crate::settings::DynamicsForm;
 use crate::MAX_JOINTS;
 use nalgebra::{Matrix3, SMatrix, Vector3};
-use safeteach_dynamics::algorithm::cholesky::mass_inverse_times;
 use safeteach_dynamics::{Data, JointVec, Vec6};
 
 /// State of the tool and its predicted dynamics for the barrier.
@@ -84,9 +83,8 @@ impl BarrierState {
         } else {
             Vector3::zeros()
         };
-        // Pᵀ = M⁻¹ J_linᵀ by the inverse Cholesky factor of M.
-        let pt: SMatrix<f64, N, 3> =
-            mass_inverse_times(data, &data.jacobian.fixed_rows::<3>(0).transpose());
+        // Pᵀ = M⁻¹ J_linᵀ: the linear columns of `operational_space`'s M⁻¹Jᵀ.
+        let pt: SMatrix<f64, N, 3> = data.minv_jt.fixed_columns::<3>(0).into_owned();
         let (w, c) = if form == DynamicsForm::Kinematic {
             // A point mass: v̇ = f / m_k, nothing else.
             let inv_m = 1.0 / kinematic_mass;
