@@ -948,6 +948,8 @@ impl<const N: usize> Controller<N> {
         }
         let rec = &mut st.rec;
         rec.obstacles = self.obstacles.len();
+        // (`tighten` does nothing without an error bound: asked once, not per row.)
+        let robust_rows = self.torque_error.iter().any(|d| *d != 0.0);
         let mut r = 0;
         for (i, o) in self.obstacles.iter().enumerate() {
             let mut best = f64::INFINITY;
@@ -983,7 +985,9 @@ impl<const N: usize> Controller<N> {
                         rel,
                     ),
                 };
-                tighten(&mut row, own, &self.torque_error, s.robust_gamma);
+                if robust_rows {
+                    tighten(&mut row, own, &self.torque_error, s.robust_gamma);
+                }
                 self.obstacle_dr[r] = row.vdot_coefficient;
                 self.row_point[r] = point;
                 self.rows_a[n] = row.a;
