@@ -870,8 +870,7 @@ mod tests {
     /// the callback made them (a motion toward a sphere, constrained part of the way), for the
     /// same cycles with a tank_limit, beyond_strength and effort_limit flags, a fault, a
     /// non-finite torque and rate-limited steps written in (both verdicts fail) and a robot
-    /// error ending the motion,
-    /// and for the plumbing law.
+    /// error ending the motion, and for the plumbing law.
     #[test]
     fn summary_json_from_the_kept_cycles_is_the_full_memory_one() {
         let (sc, obstacles, _, truth) = near();

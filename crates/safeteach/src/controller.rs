@@ -159,8 +159,8 @@ struct StepState {
 }
 
 impl StepState {
-    // Inlined into `step`, so that the state is written in place rather than built elsewhere
-    // and copied (~2.3 kB).
+    // Inlined into `step` (with `StepRecord::empty`): ~330 instructions per step fewer than
+    // the calls (`tools/bench/step_instructions.sh`).
     #[inline]
     fn new(time: f64) -> Self {
         let z = Vec6::zeros();
@@ -878,6 +878,9 @@ impl<const N: usize> Controller<N> {
     /// Flags the boundary, an unsafe state (`h < 0`) and a start outside the safe set.
     fn rows(&mut self) {
         let (eff, r) = self.shrunk_limits();
+        // Whether an estimate error bound is set (each is ≥ 0): the barrier rows' `tighten`
+        // and the joint-limit rows' margin act only then.
+        let robust = self.torque_error.iter().any(|d| *d > 0.0);
         let s = &self.settings;
         let st = &mut self.state;
         let tau_hat = JointVec::<N>::from_fn(|j, _| st.tau_hat[j]);
@@ -917,7 +920,7 @@ impl<const N: usize> Controller<N> {
         // r = τ̂_ext − JᵀF̂_ext − C q̇ + τ_ns: W_p = J_p,lin M⁻¹Jᵀ, c_p = −(J_p,lin M⁻¹ r + (J̇_p q̇)_lin).
         let np = self.protected.len();
         if np > 0 {
-            // With `P = M⁻¹ J_p,linᵀ` (three solves with the Cholesky factor, M symmetric):
+            // With `P = M⁻¹ J_p,linᵀ` (two triangular products with `L⁻¹`, M symmetric):
             // W_p = Pᵀ Jᵀ and J_p,lin M⁻¹ r = Pᵀ r; P is also the row's sensitivity to a
             // joint-torque error.
             let r_q = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
@@ -948,8 +951,6 @@ impl<const N: usize> Controller<N> {
         }
         let rec = &mut st.rec;
         rec.obstacles = self.obstacles.len();
-        // (`tighten` does nothing without an error bound: asked once, not per row.)
-        let robust_rows = self.torque_error.iter().any(|d| *d != 0.0);
         let mut r = 0;
         for (i, o) in self.obstacles.iter().enumerate() {
             let mut best = f64::INFINITY;
@@ -985,7 +986,7 @@ impl<const N: usize> Controller<N> {
                         rel,
                     ),
                 };
-                if robust_rows {
+                if robust {
                     tighten(&mut row, own, &self.torque_error, s.robust_gamma);
                 }
                 self.obstacle_dr[r] = row.vdot_coefficient;
@@ -1022,7 +1023,6 @@ impl<const N: usize> Controller<N> {
                 &(tau_hat - jt_fext - self.data.coriolis_qd + tau_ns),
             );
             // The robust margin: q̈ moves by −M⁻¹e for an estimate error e, |e_i| ≤ δ_i.
-            let robust = self.torque_error.iter().any(|x| *x > 0.0);
             let minv = if robust {
                 let li = &self.data.mass_chol_inv;
                 lower_gram(li)

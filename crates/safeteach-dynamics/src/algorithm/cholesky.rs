@@ -192,19 +192,8 @@ mod tests {
     fn lower_with_garbage<const N: usize>(
         seed: &mut u64,
     ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
-        let full = SMatrix::<f64, N, N>::from_fn(|_, _| rng(seed));
-        let mut l = full;
-        for c in 0..N {
-            for r in 0..c {
-                l[(r, c)] = 0.0;
-            }
-        }
-        let mut garbage = l;
-        for c in 0..N {
-            for r in 0..c {
-                garbage[(r, c)] = f64::NAN;
-            }
-        }
+        let l = SMatrix::<f64, N, N>::from_fn(|r, c| if r >= c { rng(seed) } else { 0.0 });
+        let garbage = SMatrix::from_fn(|r, c| if r >= c { l[(r, c)] } else { f64::NAN });
         (garbage, l)
     }
 

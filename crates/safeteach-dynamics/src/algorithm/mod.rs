@@ -12,6 +12,7 @@ pub mod point;
 pub mod rnea;
 
 use crate::{Data, JointVec, Model};
+use operational_space::OperationalSpaceStatus;
 
 /// Uniform numbers in [−1, 1) from a 64-bit LCG (Knuth's MMIX constants): the unit tests'
 /// reproducible random matrices, without a dependency.
@@ -22,7 +23,6 @@ pub(crate) fn test_uniform(seed: &mut u64) -> f64 {
         .wrapping_add(1442695040888963407);
     (*seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
 }
-use operational_space::OperationalSpaceStatus;
 
 /// Everything one step of the safety filter needs in its exact form, and nothing more:
 /// pose, `J`, `ξ̇`, `J̇ q̇`, `M` and its Cholesky factor, `C q̇`, `G`, then `M_ξ⁻¹`, `M_ξ`,

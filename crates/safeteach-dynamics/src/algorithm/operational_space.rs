@@ -106,8 +106,8 @@ fn clear<const N: usize>(
 /// `jacobian_time_variation`), `mass_matrix` + `cholesky_factor`, `coriolis_qd` and `gravity`;
 /// with `full` also `jacobian_time_variation` and `coriolis_matrix`, and then fills `cxi`
 /// (for N ≠ 6 Khatib's `Λ (J M⁻¹ C − J̇) J̄`).
-/// Fills `mxi_inv`, `minv_jt`, `mxi`, `gxi`, `mxi_inv_cxi_xid`, `jacobian_inverse`, `jacobian_condition`,
-/// `nullspace`, `os_status`, and returns the status.
+/// Fills `mxi_inv`, `minv_jt`, `mxi`, `gxi`, `mxi_inv_cxi_xid`, `jacobian_inverse`,
+/// `jacobian_condition`, `nullspace`, `os_status`, and returns the status.
 pub fn operational_space<const N: usize>(
     _model: &Model<N>,
     data: &mut Data<N>,
@@ -178,10 +178,10 @@ pub fn operational_space<const N: usize>(
         if cond.is_nan() || cond > SINGULAR {
             return clear(data, OperationalSpaceStatus::Singular);
         }
-        data.mxi = (lam + lam.transpose()) * 0.5;
+        // (Λ = L_c⁻ᵀ L_c⁻¹ is symmetric to the bit: `lower_gram` forms one triangle.)
+        data.mxi = lam;
         // J̄ = M⁻¹ Jᵀ Λ = L⁻ᵀ X Λ.
-        let minv_jt = data.minv_jt;
-        let jbar = minv_jt * data.mxi;
+        let jbar = data.minv_jt * data.mxi;
         data.gxi = jbar.tr_mul(&data.gravity);
         data.nullspace = SMatrix::identity() - data.jacobian.tr_mul(&jbar.transpose());
         data.jacobian_inverse = jbar;
@@ -190,7 +190,7 @@ pub fn operational_space<const N: usize>(
             // redundant arm for the joint velocity J̄ ξ̇ (no null-space motion).
             // J M⁻¹ C = (M⁻¹Jᵀ)ᵀ C: one 6 × N × N product with the M⁻¹Jᵀ at hand instead of
             // forming M⁻¹ C (two N × N × N products) and multiplying it by J.
-            data.cxi = data.mxi * (minv_jt.tr_mul(&data.coriolis) - data.jdot) * jbar;
+            data.cxi = data.mxi * (data.minv_jt.tr_mul(&data.coriolis) - data.jdot) * jbar;
         } else {
             data.cxi.fill(0.0);
         }

@@ -44,9 +44,9 @@ use nalgebra::SVector;
 /// Relative width of the final bracket of a relaxation, `2⁻³⁰ ≈ 9.3e-10`: the relaxation is
 /// within this fraction of its upper bracket (plus the raise by the feasibility tolerance, see
 /// the module documentation) above the exact minimum (30 steps of a plain bisection; the
-/// certificate probes usually close it in a few). Far below what a 1 ms step resolves, and above the feasibility
-/// tolerance of the QP (`FEAS_TOL` ≈ 9e-13 relative), so that each tested `t` has a
-/// definite answer.
+/// certificate probes usually close it in a few). Far below what a 1 ms step resolves, and
+/// above the feasibility tolerance of the QP (`FEAS_TOL` ≈ 9e-13 relative), so that each
+/// tested `t` has a definite answer.
 pub const RELAX_RTOL: f64 = 1.0 / (1u64 << 30) as f64;
 
 /// Most probes at a Farkas certificate's root in one relaxation (see `relaxation`): each costs
