@@ -63,10 +63,6 @@ pub struct Data<const N: usize> {
     pub(crate) acc: [Vec6; N],
     /// Spatial forces (scratch of RNEA).
     pub(crate) force: [Vec6; N],
-    /// Articulated inertias (scratch of ABA).
-    pub(crate) art_inertia: [Mat6; N],
-    /// Articulated bias forces (scratch of ABA).
-    pub(crate) art_bias: [Vec6; N],
     /// `Uᵢ = IAᵢ Sᵢ` (scratch of ABA).
     pub(crate) art_u: [Vec6; N],
     /// `Dᵢ` and `uᵢ` (scratch of ABA).
@@ -129,8 +125,6 @@ impl<const N: usize> Data<N> {
             qdd: JointVec::zeros(),
             acc: [z6; N],
             force: [z6; N],
-            art_inertia: [Mat6::zeros(); N],
-            art_bias: [z6; N],
             art_u: [z6; N],
             art_d: [(0.0, 0.0); N],
             jacobian_inverse: SMatrix::zeros(),

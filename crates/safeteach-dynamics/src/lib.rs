@@ -25,7 +25,7 @@ pub mod panda;
 pub mod spatial;
 mod urdf;
 
-pub use algorithm::aba::forward_dynamics;
+pub use algorithm::aba::{forward_dynamics, forward_dynamics_from_kinematics};
 pub use algorithm::cholesky::{
     cholesky_factor, cholesky_solve, gram, lower_gram, lower_inverse, lower_mul, lower_tr_mul,
     mass_inverse_times,

@@ -68,6 +68,14 @@ fn check_all<const N: usize>(m: &Model<N>, u: &[f64]) {
         rel((back - tau).amax(), tau.amax()) < 1e-10,
         "RNEA(ABA(τ)) = {back} vs τ = {tau}"
     );
+    // Passes 2–3 alone, after the kinematics at the same state, are the same computation: the
+    // same result to the bit, whatever the data held before (here RNEA's and ABA's scratch).
+    forward_kinematics_velocity(m, &mut d, &q, &qd);
+    let split = forward_dynamics_from_kinematics(m, &mut d, &tau).expect("ABA passes 2-3");
+    assert_eq!(
+        split, qdd,
+        "forward_dynamics_from_kinematics vs forward_dynamics"
+    );
     // ABA agrees with the Cholesky solve M⁻¹ (τ − C q̇ − G).
     compute_all_terms(m, &mut d, &q, &qd);
     let qdd_chol = cholesky_solve(&d, &(tau - d.nle));

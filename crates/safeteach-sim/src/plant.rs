@@ -5,7 +5,8 @@
 
 use nalgebra::Vector3;
 use safeteach_dynamics::{
-    forward_dynamics, forward_kinematics_velocity, tool_jacobian, Data, Jacobian, JointVec, Model,
+    forward_dynamics_from_kinematics, forward_kinematics_velocity, tool_jacobian, Data, Jacobian,
+    JointVec, Model,
 };
 
 /// The plant's state and model.
@@ -21,6 +22,10 @@ pub struct Plant<const N: usize> {
     pub friction: JointVec<N>,
     /// Sub-steps per control period.
     pub substeps: usize,
+    /// Whether `data` holds `forward_kinematics_velocity` at the state it records (`data.q`,
+    /// `data.qd`), as [`Self::tool_kinematics`] leaves it: the first Runge–Kutta stage of the
+    /// next [`Self::step`] then reuses it when the state is still the same.
+    kinematics_current: bool,
 }
 
 /// The plant's acceleration could not be computed (its mass matrix lost definiteness or the
@@ -39,6 +44,7 @@ impl<const N: usize> Plant<N> {
             qd: JointVec::zeros(),
             friction: JointVec::zeros(),
             substeps: substeps.max(1),
+            kinematics_current: false,
         }
     }
 
@@ -51,6 +57,7 @@ impl<const N: usize> Plant<N> {
     pub fn tool_kinematics(&mut self) -> (Vector3<f64>, Vector3<f64>, Jacobian<N>) {
         forward_kinematics_velocity(&self.model, &mut self.data, &self.q, &self.qd);
         tool_jacobian(&self.model, &mut self.data);
+        self.kinematics_current = true;
         let d = &self.data;
         (
             d.o_t_ee.translation.vector,
@@ -66,7 +73,15 @@ impl<const N: usize> Plant<N> {
         tau: &JointVec<N>,
     ) -> Result<JointVec<N>, PlantError> {
         let t = tau - self.friction.component_mul(qd);
-        let a = forward_dynamics(&self.model, &mut self.data, q, qd, &t).ok_or(PlantError)?;
+        // The kinematics of `tool_kinematics` at this very state (the same numbers as computing
+        // them again: `forward_dynamics` is these two calls).
+        let reuse = self.kinematics_current && self.data.q == *q && self.data.qd == *qd;
+        self.kinematics_current = false;
+        if !reuse {
+            forward_kinematics_velocity(&self.model, &mut self.data, q, qd);
+        }
+        let a =
+            forward_dynamics_from_kinematics(&self.model, &mut self.data, &t).ok_or(PlantError)?;
         if a.iter().all(|x| x.is_finite()) {
             Ok(a)
         } else {
@@ -96,6 +111,7 @@ impl<const N: usize> Plant<N> {
     pub fn energy(&mut self) -> f64 {
         use safeteach_dynamics::{forward_kinematics, mass_matrix};
         forward_kinematics(&self.model, &mut self.data, &self.q);
+        self.kinematics_current = false;
         mass_matrix(&self.model, &mut self.data);
         let kinetic = 0.5 * self.qd.dot(&(self.data.mass * self.qd));
         let g = self.model.gravity();

@@ -3,7 +3,7 @@
 //! is needed between bodies.
 
 use crate::spatial::{force_cross, join};
-use crate::{Data, JointVec, Model, Vec6};
+use crate::{Data, JointVec, Mat6, Model, Vec6};
 use nalgebra::Vector3;
 
 /// Forward dynamics of eq. (11) without external torque: `q̈` such that
@@ -26,29 +26,44 @@ pub fn forward_dynamics<const N: usize>(
     tau: &JointVec<N>,
 ) -> Option<JointVec<N>> {
     crate::forward_kinematics_velocity(model, data, q, qd);
-    for i in 0..N {
+    forward_dynamics_from_kinematics(model, data, tau)
+}
+
+/// [`forward_dynamics`] at the state of the last `forward_kinematics_velocity` on `data`
+/// (passes 2 and 3 only): for a caller that has just computed the kinematics at the state it
+/// wants the acceleration of, such as a simulator that read the tool pose there.
+pub fn forward_dynamics_from_kinematics<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    tau: &JointVec<N>,
+) -> Option<JointVec<N>> {
+    // Pass 2 carries the articulated inertia and bias of the subtree below the current body in
+    // locals (the arm is a chain: body i's only child is i + 1) instead of accumulating every
+    // parent's in an array (the same operations in the same order).
+    let mut carried: Option<(Mat6, Vec6)> = None;
+    for i in (0..N).rev() {
         let inertia = &data.body_inertia[i];
         let v = &data.velocity[i];
-        data.art_inertia[i] = inertia.matrix();
-        data.art_bias[i] = force_cross(v, &inertia.apply(v));
-    }
-    for i in (0..N).rev() {
-        let s = data.motion_subspace[i];
-        let ia = data.art_inertia[i];
+        let mut ia = inertia.matrix();
+        let mut pa = force_cross(v, &inertia.apply(v));
+        if let Some((ic, pc)) = &carried {
+            ia += ic;
+            pa += pc;
+        }
+        let s = &data.motion_subspace[i];
         let u_vec = ia * s;
         let d = s.dot(&u_vec) + model.armature[i];
         if d.is_nan() || d <= 0.0 {
             data.qdd = JointVec::zeros();
             return None;
         }
-        let u = tau[i] - s.dot(&data.art_bias[i]);
+        let u = tau[i] - s.dot(&pa);
         data.art_u[i] = u_vec;
         data.art_d[i] = (d, u);
         if i > 0 {
             let ia_red = ia - u_vec * (u_vec.transpose() / d);
-            let pa = data.art_bias[i] + ia_red * data.bias[i] + u_vec * (u / d);
-            data.art_inertia[i - 1] += ia_red;
-            data.art_bias[i - 1] += pa;
+            let pa_red = pa + ia_red * data.bias[i] + u_vec * (u / d);
+            carried = Some((ia_red, pa_red));
         }
     }
     let mut a: Vec6 = join(&(-model.gravity), &Vector3::zeros());
