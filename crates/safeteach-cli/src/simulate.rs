@@ -1,6 +1,6 @@
 //! `safeteach simulate`: runs a scenario (by default the paper's egg experiment) with the
 //! operator and its unperturbed twin, and writes `log.csv`, `summary.json`, Figs. 2–5 and
-//! `report.html` into the output directory; prints a short summary with the two verdicts.
+//! `report.html` into the output directory; prints a short summary with the three verdicts.
 //!
 //! Exit status: 0; 2 for a bad scenario or an unwritable output directory; 1 with `--check` when
 //! a verdict fails (or for a failure that is not the input's fault).
@@ -26,9 +26,12 @@ use std::time::{Duration, Instant};
                   columns in docs/log-columns.md), summary.json, fig2_path, fig3_barrier, \
                   fig4_force_stiffness and fig5_torques (.png and .svg), and report.html \
                   (self-contained).\n\n\
-                  Verdicts: safe = the tool never came closer than D_s − 1 mm to an obstacle, \
-                  every command finite, no fault; passive = the energy tank never below δ and no \
-                  step flagged tank_limit (the tank could not pay the step's booking).\n\n\
+                  Verdicts: safe = no protected body (the tool and every [[robot.protect]] \
+                  sphere) came closer than 1 mm into an obstacle's forbidden region (D_s for a \
+                  sphere), every command finite, no fault; passive = the energy tank never below \
+                  δ and no step flagged tank_limit (the tank could not pay the step's booking); \
+                  limits = every joint within its position, velocity and effort limits and the \
+                  command without gravity within the torque-rate limit on every step.\n\n\
                   Exit status: 0; 1 with --check when a verdict fails; 2 for a bad scenario or \
                   an unwritable output directory.\n\n\
                   Examples:\n  safeteach simulate\n  \

@@ -132,7 +132,7 @@ fn human(s: &TeachSummary, out: &Path) -> String {
     let mm = |x: Option<f64>| x.map_or("—".into(), |m| format!("{:+.2} mm", m * 1e3));
     let (run, r) = (&s.run, &s.robot);
     let verdict = |v: &safeteach_sim::summary::Verdict| if v.value { "yes" } else { "NO" };
-    [
+    let mut lines = vec![
         format!(
             "scenario     {} ({}), robot {} (FCI {})",
             run.scenario.name, run.scenario.source, r.address, r.fci
@@ -163,6 +163,11 @@ fn human(s: &TeachSummary, out: &Path) -> String {
             verdict(&run.passive),
             run.passive.reason
         ),
+    ];
+    if let Some(l) = &run.limits {
+        lines.push(format!("limits       {}: {}", verdict(l), l.reason));
+    }
+    lines.extend([
         format!(
             "limit_rate   changed the command in {} steps",
             r.rate_limited_steps
@@ -180,8 +185,8 @@ fn human(s: &TeachSummary, out: &Path) -> String {
             "outputs      log.csv, summary.json, report.html, figures in {}",
             out.display()
         ),
-    ]
-    .join("\n")
+    ]);
+    lines.join("\n")
 }
 
 /// An error with its exit status.

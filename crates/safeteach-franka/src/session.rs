@@ -265,6 +265,7 @@ pub fn run(
         },
         dt: scenario.file.controller.dt,
         tank_lower_bound: scenario.file.controller.tank.lower_bound,
+        torque_rate_limit: scenario.file.controller.torque_rate_limit,
     }
     .start(consumer)?;
     let k_c = match &law {

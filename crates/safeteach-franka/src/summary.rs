@@ -176,6 +176,7 @@ pub fn run_summary(stats: &WriterStats, f: &SessionFacts<'_>) -> Summary {
         obstacles: f.obstacles,
         truth: &truth,
         records: rs,
+        limits: &stats.limits,
         steps: n,
         qp_time_ns: SimPercentiles::of(stats.qp_ns.iter().copied().collect()),
         step_time_ns: SimPercentiles::of(stats.callback_ns.iter().copied().collect()),
@@ -553,6 +554,7 @@ mod tests {
     use crate::writer::{FigureRow, Truth, Writer, CHUNK};
     use safeteach::{FaultReason, StepFlag, StepFlags, StepRecord, StepStatus, StepTiming};
     use safeteach_dynamics::{Data, JointVec};
+    use safeteach_sim::limits::LimitSpec;
     use safeteach_sim::run::Sample;
     use safeteach_sim::summary::{
         obstacle_summaries, Interval, MinMargin, ScenarioInfo, StiffnessRange, TwinSummary,
@@ -616,6 +618,7 @@ mod tests {
             truth: truth.clone(),
             dt: sc.file.controller.dt,
             tank_lower_bound: sc.file.controller.tank.lower_bound,
+            torque_rate_limit: sc.file.controller.torque_rate_limit,
         }
         .start(consumer)
         .unwrap();
@@ -713,6 +716,15 @@ mod tests {
             prev = a;
         }
         let delta = settings.tank.lower_bound;
+        // The limits verdict by its accumulator over the full samples (what is tested is that
+        // the writer feeds it the cycles' measured q, q̇, commanded τ and rate).
+        let mut limits = safeteach_sim::limits::LimitsBuilder::new(LimitSpec::new(
+            f.scenario.model.limits(),
+            settings.torque_rate_limit,
+        ));
+        for x in s {
+            limits.push(x.record.time, &x.q, &x.qd, &x.tau, x.record.max_torque_rate);
+        }
         // The steps beyond the arm's strength, as a fold over the samples (both verdicts).
         let mut beyond = safeteach_sim::summary::BeyondStrength::default();
         for x in s {
@@ -862,6 +874,9 @@ mod tests {
                 },
             },
             passive,
+            limits: Some(limits.verdict()),
+            min_joint_margin_rad: limits.closest.and_then(|c| finite(c.0)),
+            max_joint_speed_ratio: limits.max_speed_ratio.and_then(|c| finite(c.0)),
         }
     }
 
@@ -1020,7 +1035,8 @@ mod tests {
             .map(|r| truth.tool_state(&mut data, &r.q, &r.dq, r.time))
             .collect();
         let c = &sc.file.controller;
-        let mut stats = WriterStats::new(&obstacles, c.dt, c.tank.lower_bound);
+        let limits = LimitSpec::new(truth.model.limits(), c.torque_rate_limit);
+        let mut stats = WriterStats::new(&obstacles, c.dt, c.tank.lower_bound, limits);
         let info = allocation_counter::measure(|| {
             for (r, t) in minute.iter().zip(&tools) {
                 stats.add(r, t);
@@ -1085,7 +1101,8 @@ mod tests {
             .collect();
         let mut data = Data::new(&truth.model);
         let c = &sc.file.controller;
-        let mut stats = WriterStats::new(&obstacles, c.dt, c.tank.lower_bound);
+        let limits = LimitSpec::new(truth.model.limits(), c.torque_rate_limit);
+        let mut stats = WriterStats::new(&obstacles, c.dt, c.tank.lower_bound, limits);
         for r in &records {
             stats.add(r, &truth.tool_state(&mut data, &r.q, &r.dq, r.time));
         }

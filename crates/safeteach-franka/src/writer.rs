@@ -11,6 +11,7 @@ use crate::replay;
 use nalgebra::Vector3;
 use safeteach::{Obstacle, StepRecord, MAX_OBSTACLES};
 use safeteach_dynamics::{Data, JointVec, Model};
+use safeteach_sim::limits::{LimitSpec, LimitsBuilder};
 use safeteach_sim::log::{number, numbers};
 use safeteach_sim::summary::RecordStats;
 use safeteach_sim::truth::{body_states, ToolState, TruthBuilder};
@@ -242,6 +243,8 @@ pub struct WriterStats {
     pub records: RecordStats,
     /// The ground truth of the safety verdict so far (the tool as the only body).
     pub truth: TruthBuilder,
+    /// The measured joints and the commands against the model's joint limits.
+    pub limits: LimitsBuilder,
     /// The QP's wall time of each row (ns).
     pub qp_ns: Chunked<u32>,
     /// The callback's wall time of each row (ns).
@@ -257,8 +260,8 @@ impl WriterStats {
         std::mem::size_of::<FigureRow>() + 2 * std::mem::size_of::<u32>();
 
     /// Nothing yet, for `obstacles` (the first [`MAX_OBSTACLES`] count), control period `dt`
-    /// (s) and the tank's lower bound `delta` (J).
-    pub fn new(obstacles: &[Obstacle], dt: f64, delta: f64) -> Self {
+    /// (s), the tank's lower bound `delta` (J) and the joint limits `limits`.
+    pub fn new(obstacles: &[Obstacle], dt: f64, delta: f64, limits: LimitSpec) -> Self {
         Self {
             rows: 0,
             first_ms: None,
@@ -270,6 +273,7 @@ impl WriterStats {
             last_time: None,
             records: RecordStats::new(dt, delta),
             truth: TruthBuilder::new(obstacles, &["tool".to_string()]),
+            limits: LimitsBuilder::new(limits),
             qp_ns: Chunked::default(),
             callback_ns: Chunked::default(),
             figures: FigureSeries {
@@ -315,6 +319,8 @@ impl WriterStats {
         self.records.push(record, &r.tau);
         self.truth
             .push(Some(tool), record.time, &r.tau, record.status);
+        self.limits
+            .push(record.time, &r.q, &r.dq, &r.tau, record.max_torque_rate);
         self.qp_ns.push(r.qp_ns);
         self.callback_ns.push(r.callback_ns);
         let f32s = |v: &[f64]| -> [f32; 3] { std::array::from_fn(|i| v[i] as f32) };
@@ -425,6 +431,8 @@ pub struct Writer {
     pub dt: f64,
     /// The tank's lower bound `δ` (J), for the passivity verdict.
     pub tank_lower_bound: f64,
+    /// The controller's torque-rate limit (Nm/s), for the limits verdict.
+    pub torque_rate_limit: f64,
 }
 
 impl Writer {
@@ -446,7 +454,12 @@ impl Writer {
         let log_path = self.log.clone();
         let record_path = self.record.clone();
         let truth = self.truth;
-        let mut stats = WriterStats::new(&truth.obstacles, self.dt, self.tank_lower_bound);
+        let mut stats = WriterStats::new(
+            &truth.obstacles,
+            self.dt,
+            self.tank_lower_bound,
+            LimitSpec::new(truth.model.limits(), self.torque_rate_limit),
+        );
         Ok(std::thread::spawn(move || {
             let mut data = Data::new(&truth.model);
             let log_err = io_error(&log_path);

@@ -2,6 +2,7 @@
 //! simulated operator, sensors, the reference trajectory, scenario files, the closed loop, logs,
 //! figures and the report.
 pub mod figures;
+pub mod limits;
 pub mod log;
 pub mod operator;
 pub mod output;

@@ -3,7 +3,7 @@
 //! - the ground truth (true distances, barrier values, the safety verdict): [`crate::truth`];
 //! - the per-step log `log.csv`: [`crate::log`] ([`write_log_csv`], columns in
 //!   `docs/log-columns.md`);
-//! - the summary with its two verdicts: [`crate::summary`] ([`summary`], [`Summary`], keys in
+//! - the summary with its three verdicts: [`crate::summary`] ([`summary`], [`Summary`], keys in
 //!   `docs/summary-keys.md`);
 //! - Figs. 2–5 and the HTML report: here ([`figure_data`], [`write_figures_and_report`]).
 //!

@@ -1,4 +1,4 @@
-//! The self-contained HTML report of a simulated run, for a person to read: the two verdicts,
+//! The self-contained HTML report of a simulated run, for a person to read: the three verdicts,
 //! Figs. 2–5, the headline numbers with their units, the closest approach to each obstacle, what
 //! was run, and the whole summary (collapsed).
 //!
@@ -113,10 +113,16 @@ pub fn render_html(
 
     h.push_str("<div class=\"verdicts\">\n");
     for (name, v) in s.verdicts() {
-        let (class, word) = if v.value {
-            ("ok", format!("✔ {name}"))
+        // "limits" reads as a property: "within limits", "not within limits".
+        let label = if name == "limits" {
+            "within limits"
         } else {
-            ("bad", format!("✘ not {name}"))
+            name
+        };
+        let (class, word) = if v.value {
+            ("ok", format!("✔ {label}"))
+        } else {
+            ("bad", format!("✘ not {label}"))
         };
         let _ = writeln!(
             h,

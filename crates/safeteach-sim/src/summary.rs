@@ -1,4 +1,4 @@
-//! The summary of a simulation ([`Summary`], written as `summary.json`) with its two verdicts.
+//! The summary of a simulation ([`Summary`], written as `summary.json`) with its three verdicts.
 //!
 //! The keys of `summary.json` are an interface: `docs/summary-keys.md` lists each with its type,
 //! unit and meaning, and a test checks that the list and the serialised [`Summary`] agree. The
@@ -6,6 +6,7 @@
 //! by key), whatever the order of the fields here. Numbers that do not exist (no obstacle, no
 //! regular step) or are not finite are `null`, that is [`None`].
 
+use crate::limits::{LimitSpec, LimitsBuilder};
 use crate::output::{io_error, OutputError};
 use crate::run::Sample;
 use crate::scenario::Scenario;
@@ -278,17 +279,32 @@ pub struct Summary {
     pub safe: Verdict,
     /// The passivity verdict ([`passivity`]).
     pub passive: Verdict,
+    /// The joint-limits verdict ([`crate::limits`]: positions, velocities, effort and torque
+    /// rate on every step); absent (`None`) only in summaries written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<Verdict>,
+    /// The smallest distance of a joint to its nearer position limit (rad; negative past it).
+    #[serde(default)]
+    pub min_joint_margin_rad: Option<f64>,
+    /// The largest `|q̇_j| / velocity_j` (1 at the limit).
+    #[serde(default)]
+    pub max_joint_speed_ratio: Option<f64>,
 }
 
 impl Summary {
-    /// Whether both verdicts hold.
+    /// Whether every verdict holds (an old summary without `limits` is judged on the two it
+    /// has).
     pub fn verdicts_hold(&self) -> bool {
-        self.safe.value && self.passive.value
+        self.verdicts().iter().all(|(_, v)| v.value)
     }
 
-    /// The verdicts by name, `safe` then `passive`.
-    pub fn verdicts(&self) -> [(&'static str, &Verdict); 2] {
-        [("safe", &self.safe), ("passive", &self.passive)]
+    /// The verdicts by name: `safe`, `passive`, then `limits` (when the summary has it).
+    pub fn verdicts(&self) -> Vec<(&'static str, &Verdict)> {
+        let mut v = vec![("safe", &self.safe), ("passive", &self.passive)];
+        if let Some(l) = &self.limits {
+            v.push(("limits", l));
+        }
+        v
     }
 
     /// The summary as a JSON value (maps ordered by key, non-finite numbers `null`).
@@ -720,7 +736,9 @@ pub fn obstacle_summaries(obstacles: &[Obstacle], truth: &RunTruth) -> Vec<Obsta
 /// - `safe`: [`crate::truth::RunTruth::safety`] of the guided run (no step with
 ///   `‖Δρ‖ < D_s − 1 mm`, every distance and command finite, no fault, the plant integrated to the
 ///   end);
-/// - `passive`: [`passivity`] (the tank never below `δ`, no step flagged `tank_limit`).
+/// - `passive`: [`passivity`] (the tank never below `δ`, no step flagged `tank_limit`);
+/// - `limits`: [`crate::limits`] of the plant's `q`, `q̇` and the commands against the plant
+///   model's joint limits.
 pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
     let s = &sim.guided.samples;
     let dt = sim.settings.dt;
@@ -742,6 +760,13 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         expected,
     );
     let rs = RecordStats::of(s, dt, sim.settings.tank.lower_bound);
+    let spec = crate::with_arm!(&scenario.arm, a => {
+        LimitSpec::new(a.plant_model.limits(), sim.settings.torque_rate_limit)
+    });
+    let mut limits = LimitsBuilder::new(spec);
+    for x in s {
+        limits.push(x.record.time, &x.q, &x.qd, &x.tau, x.record.max_torque_rate);
+    }
     let mut summary = Summary::of_run(RunParts {
         file: &scenario.file,
         source: &scenario.source,
@@ -749,6 +774,7 @@ pub fn summary(sim: &Simulation, scenario: &Scenario) -> Summary {
         obstacles: &sim.obstacles,
         truth: &truth,
         records: &rs,
+        limits: &limits,
         steps: s.len(),
         qp_time_ns: Percentiles::of(s.iter().map(|x| x.timing.qp_ns).collect()),
         step_time_ns: Percentiles::of(s.iter().map(|x| x.step_ns).collect()),
@@ -785,6 +811,8 @@ pub struct RunParts<'a> {
     pub truth: &'a RunTruth,
     /// The statistics of the controller's records.
     pub records: &'a RecordStats,
+    /// The joints against their limits.
+    pub limits: &'a LimitsBuilder,
     /// Steps run.
     pub steps: usize,
     /// The QP's wall times (ns).
@@ -847,6 +875,9 @@ impl Summary {
             },
             safe: rs.safety_verdict(&truth.safety()),
             passive: rs.passivity.verdict(),
+            limits: Some(p.limits.verdict()),
+            min_joint_margin_rad: p.limits.closest.and_then(|c| finite(c.0)),
+            max_joint_speed_ratio: p.limits.max_speed_ratio.and_then(|c| finite(c.0)),
         }
     }
 }
@@ -1026,6 +1057,63 @@ target = { obstacle = 0 }
         }
     }
 
+    /// The limits verdict of a whole simulation against a direct recomputation from its
+    /// samples: an instant 55 N push toward joint 6's lower limit, statically within the arm's
+    /// strength but faster than the 1000 Nm/s torque rate can answer, takes the joint past the
+    /// limit (a documented limitation, docs/robustness.md); the egg stays within every limit.
+    #[test]
+    fn the_limits_verdict_is_the_samples_distance_to_the_joint_limits() {
+        let text = r#"
+name = "push_to_q6"
+duration = 0.6
+[robot]
+model = "panda6"
+q0 = [0.0, -0.785, 0.0, -2.356, 0.0, 0.25]
+[trajectory]
+waypoints = [ { time = 0.0 }, { time = 0.5, offset = [-0.0456, 0.0, 0.1496], rotation = [0.0, 0.7, 0.0] } ]
+[operator.hand]
+stiffness = 5000.0
+damping = 0.0
+force_limit = 55.0
+grasp = 0.3
+release = 2.5
+ramp = 0.0
+target = { from_start = [-0.0593, 0.0, 0.1945] }
+"#;
+        for (sc, within) in [
+            (Scenario::from_str(text, "push.toml", None).unwrap(), false),
+            (Scenario::egg().unwrap(), true),
+        ] {
+            let sim = simulate(&sc, |_| {}).unwrap();
+            let v = summary(&sim, &sc);
+            let lim = *sc.arm.six().unwrap().plant_model.limits();
+            let mut margin = f64::INFINITY;
+            let mut speed: f64 = 0.0;
+            for x in &sim.guided.samples {
+                for j in 0..6 {
+                    margin = margin.min(x.q[j] - lim.lower[j]).min(lim.upper[j] - x.q[j]);
+                    speed = speed.max(x.qd[j].abs() / lim.velocity[j]);
+                }
+            }
+            assert_eq!(v.min_joint_margin_rad, Some(margin));
+            assert_eq!(v.max_joint_speed_ratio, Some(speed));
+            let l = v.limits.clone().unwrap();
+            assert_eq!(l.value, within, "{}", l.reason);
+            assert_eq!(v.verdicts_hold(), within && v.safe.value && v.passive.value);
+            if !within {
+                assert!(margin < 0.0);
+                assert!(
+                    l.reason.starts_with(&format!(
+                        "joint 6 was {:.4} rad past its lower position limit",
+                        -margin
+                    )),
+                    "{}",
+                    l.reason
+                );
+            }
+        }
+    }
+
     /// The keys listed in `docs/summary-keys.md`: the first cell of each table row, in backticks.
     fn documented_keys() -> std::collections::BTreeSet<String> {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/summary-keys.md");
@@ -1049,6 +1137,14 @@ target = { obstacle = 0 }
         keys(&v.to_json().unwrap(), "", &mut found);
         // The keys of every obstacle shape.
         let sc = Scenario::from_str(SHAPES, "shapes.toml", None).unwrap();
+        let sim = simulate(&sc, |_| {}).unwrap();
+        keys(&summary(&sim, &sc).to_json().unwrap(), "", &mut found);
+        // The per-body keys of an arm with protected spheres.
+        let protected = format!(
+            "{SHAPES}\n[[robot.protect]]\nlink = \"panda_link4\"\noffset = [0.0, 0.0, 0.0]\n\
+             radius = 0.05\n"
+        );
+        let sc = Scenario::from_str(&protected, "protected.toml", None).unwrap();
         let sim = simulate(&sc, |_| {}).unwrap();
         keys(&summary(&sim, &sc).to_json().unwrap(), "", &mut found);
         assert_eq!(found, documented_keys());
