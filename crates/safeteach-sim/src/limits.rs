@@ -132,9 +132,9 @@ impl LimitsBuilder {
     /// 0 on the first step). Joints beyond the spec's are ignored.
     pub fn push(&mut self, time_s: f64, q: &[f64], qd: &[f64], tau: &[f64], tau_rate: f64) {
         let s = &self.spec;
-        let (mut pos, mut vel, mut eff): (Option<(f64, usize, bool)>, _, _) = (None, None, None);
-        for j in 0..s.lower.len().min(q.len()) {
-            let (lo, hi) = (q[j] - s.lower[j], s.upper[j] - q[j]);
+        let mut pos: Option<(f64, usize, bool)> = None;
+        for (j, ((&qj, &lower), &upper)) in q.iter().zip(&s.lower).zip(&s.upper).enumerate() {
+            let (lo, hi) = (qj - lower, upper - qj);
             if !(lo.is_finite() && hi.is_finite()) {
                 continue;
             }
@@ -146,28 +146,8 @@ impl LimitsBuilder {
                 pos = Some((-m, j, upper));
             }
         }
-        for (j, (&v, &lim)) in qd.iter().zip(&s.velocity).enumerate() {
-            let r = v.abs() / lim;
-            if r.is_finite() {
-                if self.max_speed_ratio.is_none_or(|m| r > m.0) {
-                    self.max_speed_ratio = Some((r, j));
-                }
-                if r > 1.0 && vel.is_none_or(|p: (f64, usize)| r > p.0) {
-                    vel = Some((r, j));
-                }
-            }
-        }
-        for (j, (&t, &lim)) in tau.iter().zip(&s.effort).enumerate() {
-            let r = t.abs() / lim;
-            if r.is_finite() {
-                if self.max_effort_ratio.is_none_or(|m| r > m.0) {
-                    self.max_effort_ratio = Some((r, j));
-                }
-                if r > 1.0 && eff.is_none_or(|p: (f64, usize)| r > p.0) {
-                    eff = Some((r, j));
-                }
-            }
-        }
+        let vel = worst_ratio(qd, &s.velocity, &mut self.max_speed_ratio);
+        let eff = worst_ratio(tau, &s.effort, &mut self.max_effort_ratio);
         if let Some((v, j, upper)) = pos {
             Excess::push(&mut self.position, j, v, upper, time_s);
         }
@@ -269,6 +249,24 @@ impl LimitsBuilder {
             ),
         }
     }
+}
+
+/// The largest finite `|x_j| / limit_j`, raising the running maximum `max`; returned with its
+/// joint when it is above 1.
+fn worst_ratio(x: &[f64], limit: &[f64], max: &mut Option<(f64, usize)>) -> Option<(f64, usize)> {
+    let mut worst: Option<(f64, usize)> = None;
+    for (j, (&v, &lim)) in x.iter().zip(limit).enumerate() {
+        let r = v.abs() / lim;
+        if r.is_finite() {
+            if max.is_none_or(|m| r > m.0) {
+                *max = Some((r, j));
+            }
+            if r > 1.0 && worst.is_none_or(|p| r > p.0) {
+                worst = Some((r, j));
+            }
+        }
+    }
+    worst
 }
 
 #[cfg(test)]
