@@ -46,8 +46,9 @@ pub(crate) struct LawOutput {
     pub tau_without_gravity: JointVec<7>,
     pub step: Option<StepRecord>,
     pub qp_ns: u32,
-    /// The nominal impedance's torque at this state, `Jᵀ(k^d − F̂_ext + G_ξ)` (what `K' = K`
-    /// would command; `simulate`'s `tau_nom`); NaN for the plumbing law.
+    /// The nominal impedance's torque at this state, `Jᵀ(k^d − F̂_ext) + G` and the null-space
+    /// posture torque (`Controller::nominal_torque`: what `K' = K` would command; `simulate`'s
+    /// `tau_nom`); NaN for the plumbing law.
     pub tau_nominal: JointVec<7>,
 }
 
@@ -83,14 +84,12 @@ impl Law {
                     external: ExternalEstimate::JointTorque(*tau_ext),
                     reference: *reference,
                 });
-                let d = c.data();
-                let r = &cmd.record;
                 LawOutput {
                     tau: cmd.tau,
                     tau_without_gravity: cmd.tau_without_gravity,
                     step: Some(cmd.record),
                     qp_ns: cmd.timing.qp_ns,
-                    tau_nominal: d.jacobian.tr_mul(&(r.kd - r.fext_hat + d.gxi)),
+                    tau_nominal: c.nominal_torque(&cmd.record),
                 }
             }
             Self::JointDamping {

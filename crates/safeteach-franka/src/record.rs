@@ -27,8 +27,8 @@ pub struct CycleRecord {
     pub tau_command: [f64; 7],
     /// What franka-rs sends after its `limit_rate` (Nm).
     pub tau_sent: [f64; 7],
-    /// The nominal impedance's torque `Jᵀ(k^d − F̂_ext + G_ξ)` with gravity (Nm; NaN for the
-    /// plumbing law).
+    /// The nominal impedance's torque with gravity, `Jᵀ(k^d − F̂_ext) + G` plus the null-space
+    /// posture torque (`Controller::nominal_torque`; Nm; NaN for the plumbing law).
     pub tau_nominal: [f64; 7],
     /// The reference position `ρ_d` of the cycle (m, base frame).
     pub reference_position: [f64; 3],

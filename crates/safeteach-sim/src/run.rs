@@ -50,7 +50,8 @@ pub struct Sample {
     pub qd: Joints,
     /// Commanded torque (Nm).
     pub tau: Joints,
-    /// Torque of the nominal impedance at this state, `Jᵀ(k^d − F̂_ext + G_ξ)` (Nm).
+    /// Torque of the nominal impedance at this state ([`safeteach::Controller::nominal_torque`]:
+    /// `Jᵀ(k^d − F̂_ext) + G`, plus the null-space posture torque on seven joints) (Nm).
     pub tau_nominal: Joints,
     /// True external wrench at the tool `[N; Nm]`.
     pub fext: Vec6,
@@ -153,9 +154,8 @@ fn run_arm<const N: usize>(
         let t0 = opt.time_steps.then(Instant::now);
         let cmd = ctrl.step(&input);
         let step_ns = t0.map_or(0, |t0| t0.elapsed().as_nanos().min(u32::MAX as u128) as u32);
-        let d = ctrl.data();
         let rec = cmd.record;
-        let tau_nominal = d.jacobian.tr_mul(&(rec.kd - rec.fext_hat + d.gxi));
+        let tau_nominal = ctrl.nominal_torque(&rec);
         samples.push(Sample {
             record: rec,
             timing: cmd.timing,

@@ -515,9 +515,14 @@ pub fn resolve_obstacle(
             return Err(inv(
                 &f(name),
                 format!(
-                    "does not apply to a {} (it takes {})",
+                    "does not apply to a {} (it takes {}{}, and any shape `velocity`)",
                     o.shape,
-                    takes.join(", ")
+                    takes.join(", "),
+                    if o.shape == "sphere" {
+                        " or its former name safety_distance"
+                    } else {
+                        ""
+                    }
                 ),
             ));
         }

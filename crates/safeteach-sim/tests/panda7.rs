@@ -71,3 +71,36 @@ fn a_start_configuration_of_the_wrong_length_is_refused() {
         .to_string();
     assert!(e.contains("robot.armature") && e.contains("1 or 7"), "{e}");
 }
+
+/// `tau_nom` (Fig. 5's τ_un, `Controller::nominal_torque`) is the torque commanded on every step
+/// that the filter leaves alone, on seven joints as on six: there the command carries the
+/// null-space posture torque and all of gravity, and `Jᵀ G_ξ = Jᵀ J̄ᵀ G` alone would miss
+/// `Nᵀ G`. The bound is rounding: the same sums in another order, on torques of tens of Nm.
+#[test]
+fn the_nominal_torque_is_the_command_on_unchanged_steps() {
+    use safeteach::{StepFlag, StepStatus};
+    for sc in [egg7(), Scenario::egg().unwrap()] {
+        let sim = simulate(&sc, |_| {}).unwrap();
+        let n = sim.guided.dof;
+        let mut compared = 0;
+        for x in &sim.guided.samples {
+            let r = &x.record;
+            if r.status != StepStatus::Nominal || r.flags.contains(StepFlag::TorqueClamped) {
+                continue;
+            }
+            compared += 1;
+            for j in 0..n {
+                let scale = x.tau[j].abs().max(1.0);
+                assert!(
+                    (x.tau[j] - x.tau_nominal[j]).abs() <= 1e-12 * scale,
+                    "t = {} s, joint {}: tau {} vs tau_nom {}",
+                    r.time,
+                    j + 1,
+                    x.tau[j],
+                    x.tau_nominal[j]
+                );
+            }
+        }
+        assert!(compared > 1000, "{compared} nominal steps");
+    }
+}

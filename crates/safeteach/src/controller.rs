@@ -614,6 +614,16 @@ impl<const N: usize> Controller<N> {
     pub fn data(&self) -> &Data<N> {
         &self.data
     }
+    /// The torque of the nominal impedance at the last step's state, with gravity:
+    /// `Jᵀ(k^d − F̂_ext) + G`, plus on a redundant arm the null-space posture torque of the
+    /// step — what [`Self::step`] commands when nothing changes the nominal command (the
+    /// paper's τ_un of Fig. 5, "for a constant virtual stiffness K' = K"). `record` is that
+    /// step's record.
+    pub fn nominal_torque(&self, record: &StepRecord) -> JointVec<N> {
+        let d = &self.data;
+        let ns = JointVec::<N>::from_fn(|j, _| record.tau_nullspace[j]);
+        d.jacobian.tr_mul(&(record.kd - record.fext_hat)) + d.gravity + ns
+    }
     /// The joint-limit rows' data (deceleration and ramp time per joint); `None` when the
     /// limits are not in the QP.
     pub fn joint_limits(&self) -> Option<&JointLimitModel<N>> {
