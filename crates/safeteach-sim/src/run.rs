@@ -92,6 +92,32 @@ pub fn run(sc: &Scenario, opt: &RunOptions) -> Result<RunResult, ControllerError
     crate::with_arm!(&sc.arm, a => run_arm(sc, a, opt))
 }
 
+/// `k_C` (54) of a controller model as [`Controller::new`] would estimate it
+/// ([`safeteach::estimate_k_c`]), computed once per model and process: the estimate evaluates
+/// the dynamics at 1792 states (about 2 ms, a twentieth of a whole 6 s run), and a simulation
+/// runs the same model twice (the guided run and its twin), a sweep thousands of times. The
+/// model's `Debug` text is the key (it prints every number to the bit). `None` for an estimate
+/// that `Settings::validate` would refuse (not positive and finite): the controller then
+/// estimates it itself, as without this.
+fn k_c_of<const N: usize>(model: &safeteach_dynamics::Model<N>) -> Option<f64> {
+    static CACHE: std::sync::Mutex<Vec<(String, f64)>> = std::sync::Mutex::new(Vec::new());
+    let key = format!("{model:?}");
+    let cached = |c: &[(String, f64)]| c.iter().find(|(k, _)| *k == key).map(|(_, v)| *v);
+    if let Some(v) = CACHE.lock().ok().and_then(|c| cached(&c)) {
+        return Some(v);
+    }
+    let v = safeteach::estimate_k_c(model);
+    if !(v.is_finite() && v > 0.0) {
+        return None;
+    }
+    if let Ok(mut c) = CACHE.lock() {
+        if cached(&c).is_none() {
+            c.push((key, v));
+        }
+    }
+    Some(v)
+}
+
 /// Runs a scenario on its arm of `N` joints.
 fn run_arm<const N: usize>(
     sc: &Scenario,
@@ -101,6 +127,9 @@ fn run_arm<const N: usize>(
     let mut settings = sc.file.controller.clone();
     if let Some(f) = opt.form {
         settings.form = f;
+    }
+    if settings.k_c.is_none() {
+        settings.k_c = k_c_of(&arm.model);
     }
     let dt = settings.dt;
     let obstacles = if opt.with_filter {
@@ -178,4 +207,40 @@ fn run_arm<const N: usize>(
         wall_s: start.elapsed().as_secs_f64(),
         plant_failure,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::k_c_of;
+    use crate::scenario::Scenario;
+
+    /// The memo gives what the controller would estimate, per model: the six-joint Panda, the
+    /// seven-joint one and a six-joint one with a changed link mass each get their own value,
+    /// asked twice in turn.
+    #[test]
+    fn the_memo_is_the_estimate_of_each_model() {
+        let six = Scenario::egg().unwrap().arm.six().unwrap().model.clone();
+        let seven = safeteach_dynamics::panda::panda7().unwrap();
+        let mut bodies = *six.bodies();
+        bodies[2].mass *= 1.5;
+        let heavier = six.with_bodies(bodies).unwrap();
+        for _ in 0..2 {
+            for (m6, m7) in [
+                (Some(&six), None),
+                (None, Some(&seven)),
+                (Some(&heavier), None),
+            ] {
+                let (memo, direct) = match (m6, m7) {
+                    (Some(m), _) => (k_c_of(m), safeteach::estimate_k_c(m)),
+                    (_, Some(m)) => (k_c_of(m), safeteach::estimate_k_c(m)),
+                    _ => unreachable!(),
+                };
+                assert_eq!(memo, Some(direct));
+            }
+        }
+        assert_ne!(
+            safeteach::estimate_k_c(&six),
+            safeteach::estimate_k_c(&heavier)
+        );
+    }
 }

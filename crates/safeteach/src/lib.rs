@@ -47,6 +47,7 @@ pub use controller::{
 /// this many entries, 0 beyond the arm's joints).
 pub const MAX_JOINTS: usize = 7;
 pub use error::{ControllerError, UnknownName};
+pub use lyapunov::estimate_k_c;
 pub use settings::{
     Capsule, Cuboid, DynamicsForm, LimitSettings, NullspaceSettings, Obstacle, PerJoint, Plane,
     ProtectedSphere, Settings, Sphere, TankSettings, DEFAULT_ROBUST_GAMMA,

@@ -252,7 +252,9 @@ pub struct Settings {
     pub max_damping_factor: f64,
     /// `α` is this fraction of the bound (53), in (0, 1).
     pub alpha_fraction: f64,
-    /// `k_C` of (54); `None`: estimated from the model when the controller is built.
+    /// `k_C` of (54); `None`: estimated from the model when the controller is built
+    /// ([`crate::estimate_k_c`], about 2 ms: a caller that builds many controllers of one model
+    /// can estimate it once and set it here).
     pub k_c: Option<f64>,
     /// Torque-rate limit `τ̇_max` (Nm/s) on the command without gravity, as Franka defines it
     /// (its limit is 1000): a hard row of the QP (and a last clamp of the command).
