@@ -258,6 +258,16 @@ pub fn write_sweep(
         );
     }
     for f in res.stats() {
+        println!(
+            "{}: joints within their position limits in {} of {} runs (closest {:+.4} rad), \
+             within their velocity limits in {} (largest |q̇|/q̇_max {:.4})",
+            f.form.as_str(),
+            f.runs - f.position_limit_runs,
+            f.runs,
+            f.min_joint_margin,
+            f.runs - f.velocity_limit_runs,
+            f.max_speed_ratio
+        );
         if f.effort_limit_runs > 0 || f.torque_rate_runs > 0 || f.fault_runs > 0 {
             println!(
                 "{}: {} runs above the effort limits (max |τ|/τ_max {:.2}), {} above the torque-rate limit (max {:.0} Nm/s), {} with a fault",

@@ -2,6 +2,7 @@
 //! kinematics and the barrier per step), not from the controller's record.
 
 use super::statuses::status_bit;
+use crate::limits::{LimitSpec, LimitsBuilder};
 use crate::run::{run, RunOptions};
 use crate::scenario::Scenario;
 use crate::truth::RunTruth;
@@ -43,7 +44,14 @@ pub fn measure(
         plant_failure: r.plant_failure,
         violation: false,
         wall_s: 0.0,
+        min_joint_margin: f64::INFINITY,
+        max_speed_ratio: 0.0,
     };
+    // The joints against the plant's limits, by the summary's accumulator (crate::limits).
+    let spec = crate::with_arm!(&sc.arm, a => {
+        LimitSpec::new(a.plant_model.limits(), sc.file.controller.torque_rate_limit)
+    });
+    let mut limits = LimitsBuilder::new(spec);
     for s in &r.samples {
         let rec = &s.record;
         if rec.active() {
@@ -65,7 +73,10 @@ pub fn measure(
         }
         c.statuses |= status_bit(rec.status);
         c.flags |= rec.flags;
+        limits.push(rec.time, &s.q, &s.qd, &s.tau, rec.max_torque_rate);
     }
+    c.min_joint_margin = limits.closest.map_or(f64::INFINITY, |m| m.0);
+    c.max_speed_ratio = limits.max_speed_ratio.map_or(0.0, |m| m.0);
     // One definition of safe (crate::truth): an intrusion beyond the tolerance, a non-finite
     // state or command, a fault, a plant failure or a truncated run.
     c.violation = !truth.safety().is_safe();
@@ -106,4 +117,33 @@ pub struct RunRowCore {
     pub violation: bool,
     /// Wall time of the run (s; in a [`super::RunRow`], resolving the drawn scenario included).
     pub wall_s: f64,
+    /// Smallest distance of a joint to its nearer position limit over the steps (rad; negative
+    /// past it), from the plant's state.
+    pub min_joint_margin: f64,
+    /// Largest `|q̇_j| / q̇_max,j` over the steps (1 = at the velocity limit).
+    pub max_speed_ratio: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::measure;
+    use crate::scenario::Scenario;
+    use crate::simulate::simulate;
+    use crate::summary::summary;
+    use safeteach::DynamicsForm;
+
+    /// A sweep run's joint-limit columns are the summary's numbers of the same run (one
+    /// accumulator, `crate::limits`, over the same plant states).
+    #[test]
+    fn the_joint_columns_are_the_summarys() {
+        let sc = Scenario::egg().unwrap();
+        let row = measure(&sc, DynamicsForm::Exact).unwrap();
+        let s = summary(&simulate(&sc, |_| {}).unwrap(), &sc);
+        assert_eq!(Some(row.min_joint_margin), s.min_joint_margin_rad);
+        assert_eq!(Some(row.max_speed_ratio), s.max_joint_speed_ratio);
+        assert!(
+            row.min_joint_margin > 0.0 && row.max_speed_ratio < 1.0,
+            "{row:?}"
+        );
+    }
 }

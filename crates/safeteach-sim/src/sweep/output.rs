@@ -47,6 +47,10 @@ impl SweepResult {
                     "max_abs_tau_rate_nm_s": fin(s.max_torque_rate),
                     "torque_rate_limit_runs": s.torque_rate_runs,
                     "fault_runs": s.fault_runs,
+                    "min_joint_margin_rad": fin(s.min_joint_margin),
+                    "position_limit_runs": s.position_limit_runs,
+                    "max_joint_speed_ratio": fin(s.max_speed_ratio),
+                    "velocity_limit_runs": s.velocity_limit_runs,
                     "flags_seen": s.flags.to_string(),
                     "worst": worst,
                 })

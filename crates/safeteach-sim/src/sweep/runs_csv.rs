@@ -11,7 +11,7 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 /// The columns of `runs.csv` before the drawn parameters.
-pub const FIXED_COLUMNS: [&str; 18] = [
+pub const FIXED_COLUMNS: [&str; 20] = [
     "index",
     "seed",
     "form",
@@ -30,6 +30,8 @@ pub const FIXED_COLUMNS: [&str; 18] = [
     "statuses",
     "flags",
     "wall_s",
+    "min_joint_margin_rad",
+    "max_joint_speed_ratio",
 ];
 
 /// A line of `runs.csv` that cannot be read back.
@@ -77,6 +79,8 @@ impl SweepResult {
                 status_names(r.statuses),
                 r.flags.to_string(),
                 format!("{:.4}", r.wall_s),
+                num(r.min_joint_margin),
+                num(r.max_speed_ratio),
             ];
             cols.extend(r.params.iter().map(|x| num(*x)));
             writeln!(w, "{}", cols.join(",")).map_err(werr)?;
@@ -208,6 +212,8 @@ fn read_row(line: &str, names: &[String], file: &str, n: usize) -> Result<RunRow
         statuses,
         flags: c.get::<StepFlags>(16)?,
         wall_s: c.get(17)?,
+        min_joint_margin: c.get(18)?,
+        max_speed_ratio: c.get(19)?,
     };
     Ok(RunRow {
         index: c.get(0)?,
@@ -265,6 +271,8 @@ mod tests {
                     plant_failure: k.is_multiple_of(2).then_some(k * 1000),
                     violation: k.is_multiple_of(3),
                     wall_s: 0.25,
+                    min_joint_margin: x(3) - 0.5,
+                    max_speed_ratio: x(5),
                 },
             }
         };
@@ -300,6 +308,8 @@ mod tests {
                     m.max_effort_ratio,
                     m.max_torque_rate,
                     m.wall_s,
+                    m.min_joint_margin,
+                    m.max_speed_ratio,
                 ]
                 .iter()
                 .chain(&r.params)

@@ -155,6 +155,14 @@ pub struct FormStats {
     pub torque_rate_runs: usize,
     /// Runs with a fault status.
     pub fault_runs: usize,
+    /// Smallest distance of a joint to its position limits over the runs (rad; negative past).
+    pub min_joint_margin: f64,
+    /// Runs with a joint past its position limits on some step.
+    pub position_limit_runs: usize,
+    /// Largest `|q̇_j| / q̇_max,j` over the runs.
+    pub max_speed_ratio: f64,
+    /// Runs with a joint above its velocity limit on some step.
+    pub velocity_limit_runs: usize,
     /// Union of the flags seen.
     pub flags: StepFlags,
     /// Indices into [`SweepResult::rows`] of the [`WORST_RUNS`] runs with the smallest margin.
@@ -206,6 +214,13 @@ impl SweepResult {
                         .filter(|r| r.flags.contains(StepFlag::TorqueRateLimit))
                         .count(),
                     fault_runs: rows.iter().filter(|r| r.statuses & fault_bits != 0).count(),
+                    min_joint_margin: rows
+                        .iter()
+                        .map(|r| r.min_joint_margin)
+                        .fold(f64::INFINITY, f64::min),
+                    position_limit_runs: rows.iter().filter(|r| r.min_joint_margin < 0.0).count(),
+                    max_speed_ratio: rows.iter().map(|r| r.max_speed_ratio).fold(0.0, f64::max),
+                    velocity_limit_runs: rows.iter().filter(|r| r.max_speed_ratio > 1.0).count(),
                     flags: rows.iter().fold(StepFlags::default(), |a, r| a | r.flags),
                     worst,
                 }
