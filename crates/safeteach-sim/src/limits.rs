@@ -92,12 +92,12 @@ impl LimitSpec {
 #[derive(Clone, Debug, PartialEq)]
 pub struct LimitsBuilder {
     spec: LimitSpec,
-    /// The worst position past a limit (rad).
-    pub position: Option<Excess>,
-    /// The worst `|q̇_j| / velocity_j` above 1.
-    pub velocity: Option<Excess>,
-    /// The worst `|τ_j| / effort_j` above 1.
-    pub effort: Option<Excess>,
+    /// Per joint, its worst position past a limit (rad).
+    pub position: Vec<Option<Excess>>,
+    /// Per joint, its worst `|q̇_j| / velocity_j` above 1.
+    pub velocity: Vec<Option<Excess>>,
+    /// Per joint, its worst `|τ_j| / effort_j` above 1.
+    pub effort: Vec<Option<Excess>>,
     /// The worst rate of the command without gravity above the limit (Nm/s).
     pub rate: Option<Excess>,
     /// The smallest distance of a joint to its nearer position limit (rad; negative past it),
@@ -114,11 +114,12 @@ pub struct LimitsBuilder {
 impl LimitsBuilder {
     /// No step yet.
     pub fn new(spec: LimitSpec) -> Self {
+        let n = spec.lower.len();
         LimitsBuilder {
             spec,
-            position: None,
-            velocity: None,
-            effort: None,
+            position: vec![None; n],
+            velocity: vec![None; n],
+            effort: vec![None; n],
             rate: None,
             closest: None,
             max_speed_ratio: None,
@@ -132,7 +133,6 @@ impl LimitsBuilder {
     /// 0 on the first step). Joints beyond the spec's are ignored.
     pub fn push(&mut self, time_s: f64, q: &[f64], qd: &[f64], tau: &[f64], tau_rate: f64) {
         let s = &self.spec;
-        let mut pos: Option<(f64, usize, bool)> = None;
         for (j, ((&qj, &lower), &upper)) in q.iter().zip(&s.lower).zip(&s.upper).enumerate() {
             let (lo, hi) = (qj - lower, upper - qj);
             if !(lo.is_finite() && hi.is_finite()) {
@@ -142,21 +142,24 @@ impl LimitsBuilder {
             if self.closest.is_none_or(|c| m < c.0) {
                 self.closest = Some((m, j, upper, time_s));
             }
-            if m < 0.0 && pos.is_none_or(|p| -m > p.0) {
-                pos = Some((-m, j, upper));
+            if m < 0.0 {
+                Excess::push(&mut self.position[j], j, -m, upper, time_s);
             }
         }
-        let vel = worst_ratio(qd, &s.velocity, &mut self.max_speed_ratio);
-        let eff = worst_ratio(tau, &s.effort, &mut self.max_effort_ratio);
-        if let Some((v, j, upper)) = pos {
-            Excess::push(&mut self.position, j, v, upper, time_s);
-        }
-        if let Some((r, j)) = vel {
-            Excess::push(&mut self.velocity, j, r, false, time_s);
-        }
-        if let Some((r, j)) = eff {
-            Excess::push(&mut self.effort, j, r, false, time_s);
-        }
+        ratios(
+            qd,
+            &s.velocity,
+            &mut self.max_speed_ratio,
+            &mut self.velocity,
+            time_s,
+        );
+        ratios(
+            tau,
+            &s.effort,
+            &mut self.max_effort_ratio,
+            &mut self.effort,
+            time_s,
+        );
         if tau_rate.is_finite() {
             self.max_rate = self.max_rate.max(tau_rate);
             if tau_rate > s.torque_rate {
@@ -169,41 +172,34 @@ impl LimitsBuilder {
     /// excursion with its worst value, joint (1-based, as the log's columns) and times, or for
     /// a run within the limits how close it came.
     pub fn verdict(&self) -> Verdict {
-        let steps = |e: &Excess| {
-            if e.steps == 1 {
-                "on 1 step".to_string()
-            } else {
-                format!("on {} steps from t = {:.3} s", e.steps, e.first_time_s)
-            }
-        };
         let mut failures = Vec::new();
-        if let Some(e) = &self.position {
+        if let Some((e, also)) = worst_and_others(&self.position) {
             failures.push(format!(
-                "joint {} was {:.4} rad past its {} position limit at t = {:.3} s (outside {})",
+                "joint {} was {:.4} rad past its {} position limit at t = {:.3} s (outside {}{also})",
                 e.joint + 1,
                 e.value,
                 if e.upper { "upper" } else { "lower" },
                 e.time_s,
-                steps(e)
+                steps(&e)
             ));
         }
-        if let Some(e) = &self.velocity {
+        if let Some((e, also)) = worst_and_others(&self.velocity) {
             failures.push(format!(
-                "joint {} moved at {:.4}× its velocity limit at t = {:.3} s (above it {})",
+                "joint {} moved at {:.4}× its velocity limit at t = {:.3} s (above it {}{also})",
                 e.joint + 1,
                 e.value,
                 e.time_s,
-                steps(e)
+                steps(&e)
             ));
         }
-        if let Some(e) = &self.effort {
+        if let Some((e, also)) = worst_and_others(&self.effort) {
             failures.push(format!(
                 "the torque of joint {} reached {:.4}× its effort limit at t = {:.3} s (above it \
-                 {})",
+                 {}{also})",
                 e.joint + 1,
                 e.value,
                 e.time_s,
-                steps(e)
+                steps(&e)
             ));
         }
         if let Some(e) = &self.rate {
@@ -251,22 +247,57 @@ impl LimitsBuilder {
     }
 }
 
-/// The largest finite `|x_j| / limit_j`, raising the running maximum `max`; returned with its
-/// joint when it is above 1.
-fn worst_ratio(x: &[f64], limit: &[f64], max: &mut Option<(f64, usize)>) -> Option<(f64, usize)> {
-    let mut worst: Option<(f64, usize)> = None;
-    for (j, (&v, &lim)) in x.iter().zip(limit).enumerate() {
+/// Raises the running maximum `max` of the finite `|x_j| / limit_j` and books every joint above 1
+/// in `past`.
+fn ratios(
+    x: &[f64],
+    limit: &[f64],
+    max: &mut Option<(f64, usize)>,
+    past: &mut [Option<Excess>],
+    time_s: f64,
+) {
+    for (j, ((&v, &lim), slot)) in x.iter().zip(limit).zip(past).enumerate() {
         let r = v.abs() / lim;
         if r.is_finite() {
             if max.is_none_or(|m| r > m.0) {
                 *max = Some((r, j));
             }
-            if r > 1.0 && worst.is_none_or(|p| r > p.0) {
-                worst = Some((r, j));
+            if r > 1.0 {
+                Excess::push(slot, j, r, false, time_s);
             }
         }
     }
-    worst
+}
+
+/// The joint with the worst excursion of one kind, and the others that had one, as "(joint 3
+/// on 12 steps from t = … s, joint 5 on 1 step)".
+fn worst_and_others(per: &[Option<Excess>]) -> Option<(Excess, String)> {
+    let worst = per
+        .iter()
+        .flatten()
+        .copied()
+        .reduce(|a, b| if b.value > a.value { b } else { a })?;
+    let others: Vec<String> = per
+        .iter()
+        .flatten()
+        .filter(|e| e.joint != worst.joint)
+        .map(|e| format!("joint {} {}", e.joint + 1, steps(e)))
+        .collect();
+    let also = if others.is_empty() {
+        String::new()
+    } else {
+        format!("; also {}", others.join(", "))
+    };
+    Some((worst, also))
+}
+
+/// "on 1 step" or "on N steps from t = … s".
+fn steps(e: &Excess) -> String {
+    if e.steps == 1 {
+        format!("on 1 step at t = {:.3} s", e.first_time_s)
+    } else {
+        format!("on {} steps from t = {:.3} s", e.steps, e.first_time_s)
+    }
 }
 
 #[cfg(test)]
@@ -308,19 +339,23 @@ mod tests {
         b.push(0.0, &[0.0, 1.0], &[0.0, 0.0], &[0.0, 0.0], 0.0);
         b.push(0.001, &[0.0, -0.01], &[0.0, 0.0], &[0.0, 0.0], 0.0);
         b.push(0.002, &[0.0, -0.03], &[0.0, 0.0], &[0.0, 0.0], 0.0);
+        // Joint 1 past its upper limit on one step, by less than joint 2's worst.
         b.push(0.003, &[1.02, 1.0], &[0.0, 0.0], &[0.0, 0.0], 0.0);
         let v = b.verdict();
         assert!(!v.value);
-        let p = b.position.unwrap();
+        let p = b.position[1].unwrap();
         assert_eq!(
             (p.joint, p.upper, p.steps, p.time_s, p.first_time_s),
-            (1, false, 3, 0.002, 0.001)
+            (1, false, 2, 0.002, 0.001)
         );
         assert!((p.value - 0.03).abs() < 1e-15, "{p:?}");
-        assert!(
-            v.reason.starts_with("joint 2 was 0.0300 rad past its lower position limit at t = 0.002 s (outside on 3 steps from t = 0.001 s)"),
-            "{}",
-            v.reason
+        let p0 = b.position[0].unwrap();
+        assert_eq!((p0.joint, p0.upper, p0.steps), (0, true, 1));
+        // Each joint's own steps and first time, the worst joint first.
+        assert_eq!(
+            v.reason,
+            "joint 2 was 0.0300 rad past its lower position limit at t = 0.002 s (outside on 2 \
+             steps from t = 0.001 s; also joint 1 on 1 step at t = 0.003 s)"
         );
 
         let mut b = LimitsBuilder::new(spec());
@@ -329,8 +364,10 @@ mod tests {
         assert!(!v.value);
         // Velocity: joint 1 at 1.25×, joint 2 at 1.2×: the worse is joint 1.
         assert!(
-            v.reason
-                .contains("joint 1 moved at 1.2500× its velocity limit"),
+            v.reason.contains(
+                "joint 1 moved at 1.2500× its velocity limit at t = 0.000 s (above it on 1 step \
+                 at t = 0.000 s; also joint 2 on 1 step at t = 0.000 s)"
+            ),
             "{}",
             v.reason
         );
@@ -341,8 +378,9 @@ mod tests {
             v.reason
         );
         assert!(
-            v.reason
-                .contains("changed at 1500 Nm/s at t = 0.000 s (above 1000 Nm/s on 1 step)"),
+            v.reason.contains(
+                "changed at 1500 Nm/s at t = 0.000 s (above 1000 Nm/s on 1 step at t = 0.000 s)"
+            ),
             "{}",
             v.reason
         );

@@ -433,3 +433,57 @@ fn a_tared_estimate_error_inside_the_declared_bound_stays_passive() {
         "tared {closest} m against exact {closest_exact} m"
     );
 }
+
+/// A reference that asks joint 1 for more than its velocity limit (3 rad about z in 2.5 s, then
+/// steps and pushes of 20–30 N) with an exact estimate: the velocity rows hold the joint at their
+/// target, `1 − velocity_margin` of the limit, and the plant stays below the model's limit
+/// (without the margin it settled 0.03 % above it on 661 steps: the rows bound the acceleration
+/// predicted at the sample, not the plant's over the period). Every other check of this file
+/// holds too.
+#[test]
+fn a_reference_faster_than_a_joint_can_go_stays_within_its_velocity_limit() {
+    let text = r#"
+name = "fast_yaw"
+duration = 6.0
+[[obstacles]]
+shape = "sphere"
+center_from_start = [0.25, -0.25, 0.1]
+radius = 0.04
+[trajectory]
+waypoints = [
+  { time = 0.0 },
+  { time = 2.5, offset = [0.15, 0.1, -0.15], rotation = [0.0, 0.0, 3.0] },
+  { time = 6.0, offset = [0.15, 0.1, -0.15], rotation = [0.0, 0.0, 3.0] },
+]
+[[operator.forces]]
+kind = "ramp"
+start = 3.0
+duration = 0.01
+force = [0.0, 0.0, -30.0]
+[[operator.forces]]
+kind = "ramp"
+start = 3.51
+duration = 0.01
+force = [0.0, 0.0, 30.0]
+[[operator.forces]]
+kind = "step"
+start = 4.0
+duration = 0.3
+force = [20.0, 20.0, 0.0]
+"#;
+    let sc = Scenario::from_str(text, "fast_yaw.toml", None).unwrap();
+    let r = safeteach_sim::run::run(&sc, &safeteach_sim::run::RunOptions::default()).unwrap();
+    assert_acceptance("fast_yaw", &sc, &r, true, true);
+    let m = &sc.arm.six().unwrap().plant_model;
+    let vmax = m.limits().velocity;
+    let margin = sc.file.controller.limits.velocity_margin;
+    let ratio = r
+        .samples
+        .iter()
+        .flat_map(|s| (0..6).map(move |j| s.qd[j].abs() / vmax[j]))
+        .fold(0.0, f64::max);
+    // The rows act: the joint reaches its target to within a tenth of the margin, and stays
+    // below the model's limit.
+    assert!(ratio > 1.0 - 1.1 * margin, "largest |q̇|/q̇_max {ratio}");
+    assert!(ratio <= 1.0, "largest |q̇|/q̇_max {ratio}");
+}

@@ -181,6 +181,12 @@ pub struct LimitSettings {
     /// sampled joint at its limit to within the discretisation (µrad); 0.01 rad keeps it inside
     /// the model's limits also with a plant that differs from the model.
     pub position_margin: f64,
+    /// Keep this share below the model's velocity limits, in [0, 1): the velocity rows aim at
+    /// `(1 − velocity_margin) v_max`. They bound the acceleration predicted at the sample, and
+    /// the plant's over the period differs from it by the discretisation: at the limit a joint
+    /// settled 0.02–0.05 % above its target with an exact estimate; 1 % keeps it below the
+    /// model's limit with twenty times that.
+    pub velocity_margin: f64,
 }
 
 impl Default for LimitSettings {
@@ -192,6 +198,7 @@ impl Default for LimitSettings {
             position_gamma: 10.0,
             velocity_gamma: 50.0,
             position_margin: 0.01,
+            velocity_margin: 0.01,
         }
     }
 }
@@ -218,6 +225,14 @@ impl LimitSettings {
                 "limits.position_margin",
                 self.position_margin,
                 "must be finite and ≥ 0 (rad)",
+            ));
+        }
+        let v = self.velocity_margin;
+        if !(0.0..1.0).contains(&v) {
+            return Err(invalid(
+                "limits.velocity_margin",
+                v,
+                "must be in [0, 1): a share of the velocity limit",
             ));
         }
         Ok(())

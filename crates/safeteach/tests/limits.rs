@@ -114,7 +114,8 @@ fn assert_hard_rows(
 }
 
 /// The joint position and velocity barriers of `barrier/joint.rs`, written out from its
-/// documentation: the limits of the model moved inwards by `position_margin`, the braking
+/// documentation: the limits of the model moved inwards by `position_margin` (the velocity
+/// limits scaled by `1 − velocity_margin`), the braking
 /// deceleration `a_j` and ramp time `t_r,j` as the controller derived them.
 struct JointBarriers {
     lower: JointVec<6>,
@@ -134,7 +135,7 @@ impl JointBarriers {
         Self {
             lower: l.lower.add_scalar(s.position_margin),
             upper: l.upper.add_scalar(-s.position_margin),
-            vmax: l.velocity,
+            vmax: l.velocity * (1.0 - s.velocity_margin),
             a: jl.deceleration,
             tr: jl.ramp_time,
             gp: s.position_gamma,
@@ -952,6 +953,11 @@ fn random_settings(g: &mut Gen, k_c: f64) -> Settings {
             position_gamma: 1.0,
             velocity_gamma: uniform(g, 1.0, 50.0),
             position_margin,
+            velocity_margin: if g.next() < 0.0 {
+                0.0
+            } else {
+                uniform(g, 0.0, 0.05)
+            },
         },
         ..Settings::default()
     };

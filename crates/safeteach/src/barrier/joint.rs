@@ -39,7 +39,7 @@ pub struct JointLimitModel<const N: usize> {
     pub lower: JointVec<N>,
     /// Upper position limit (rad), the model's minus `position_margin`.
     pub upper: JointVec<N>,
-    /// Velocity limit (rad/s).
+    /// Velocity limit (rad/s), the model's times `1 − velocity_margin`.
     pub velocity: JointVec<N>,
     /// Braking deceleration `a_j` (rad/s²).
     pub deceleration: JointVec<N>,
@@ -128,7 +128,7 @@ impl<const N: usize> JointLimitModel<N> {
         Self {
             lower: lim.lower.add_scalar(margin),
             upper: lim.upper.add_scalar(-margin),
-            velocity: lim.velocity,
+            velocity: lim.velocity * (1.0 - settings.velocity_margin),
             deceleration,
             ramp_time,
             position_gamma: settings.position_gamma,
