@@ -259,11 +259,12 @@ pub fn write_sweep(
     }
     for f in res.stats() {
         println!(
-            "{}: joints within their position limits in {} of {} runs (closest {:+.4} rad), \
-             within their velocity limits in {} (largest |q̇|/q̇_max {:.4})",
+            "{}: passive in {} of {} runs; joints within their position limits in {} \
+             (closest {:+.4} rad), within their velocity limits in {} (largest |q̇|/q̇_max {:.4})",
             f.form.as_str(),
-            f.runs - f.position_limit_runs,
+            f.runs - f.not_passive_runs,
             f.runs,
+            f.runs - f.position_limit_runs,
             f.min_joint_margin,
             f.runs - f.velocity_limit_runs,
             f.max_speed_ratio

@@ -46,6 +46,7 @@ pub fn measure(
         wall_s: 0.0,
         min_joint_margin: f64::INFINITY,
         max_speed_ratio: 0.0,
+        passive: crate::summary::passivity(&r.samples, sc.file.controller.tank.lower_bound).value,
     };
     // The joints against the plant's limits, by the summary's accumulator (crate::limits).
     let spec = crate::with_arm!(&sc.arm, a => {
@@ -122,6 +123,8 @@ pub struct RunRowCore {
     pub min_joint_margin: f64,
     /// Largest `|q̇_j| / q̇_max,j` over the steps (1 = at the velocity limit).
     pub max_speed_ratio: f64,
+    /// The passivity verdict of the run ([`crate::summary::passivity`], as `simulate`'s).
+    pub passive: bool,
 }
 
 #[cfg(test)]
@@ -132,8 +135,9 @@ mod tests {
     use crate::summary::summary;
     use safeteach::DynamicsForm;
 
-    /// A sweep run's joint-limit columns are the summary's numbers of the same run (one
-    /// accumulator, `crate::limits`, over the same plant states).
+    /// A sweep run's joint-limit and passivity columns are the summary's numbers of the same run
+    /// (one accumulator, `crate::limits`, and one verdict, `summary::passivity`, over the same
+    /// steps).
     #[test]
     fn the_joint_columns_are_the_summarys() {
         let sc = Scenario::egg().unwrap();
@@ -141,6 +145,7 @@ mod tests {
         let s = summary(&simulate(&sc, |_| {}).unwrap(), &sc);
         assert_eq!(Some(row.min_joint_margin), s.min_joint_margin_rad);
         assert_eq!(Some(row.max_speed_ratio), s.max_joint_speed_ratio);
+        assert_eq!(row.passive, s.passive.value);
         assert!(
             row.min_joint_margin > 0.0 && row.max_speed_ratio < 1.0,
             "{row:?}"

@@ -51,6 +51,7 @@ impl SweepResult {
                     "position_limit_runs": s.position_limit_runs,
                     "max_joint_speed_ratio": fin(s.max_speed_ratio),
                     "velocity_limit_runs": s.velocity_limit_runs,
+                    "not_passive_runs": s.not_passive_runs,
                     "flags_seen": s.flags.to_string(),
                     "worst": worst,
                 })

@@ -11,7 +11,7 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 /// The columns of `runs.csv` before the drawn parameters.
-pub const FIXED_COLUMNS: [&str; 20] = [
+pub const FIXED_COLUMNS: [&str; 21] = [
     "index",
     "seed",
     "form",
@@ -32,6 +32,7 @@ pub const FIXED_COLUMNS: [&str; 20] = [
     "wall_s",
     "min_joint_margin_rad",
     "max_joint_speed_ratio",
+    "passive",
 ];
 
 /// A line of `runs.csv` that cannot be read back.
@@ -81,6 +82,7 @@ impl SweepResult {
                 format!("{:.4}", r.wall_s),
                 num(r.min_joint_margin),
                 num(r.max_speed_ratio),
+                u8::from(r.passive).to_string(),
             ];
             cols.extend(r.params.iter().map(|x| num(*x)));
             writeln!(w, "{}", cols.join(",")).map_err(werr)?;
@@ -214,6 +216,7 @@ fn read_row(line: &str, names: &[String], file: &str, n: usize) -> Result<RunRow
         wall_s: c.get(17)?,
         min_joint_margin: c.get(18)?,
         max_speed_ratio: c.get(19)?,
+        passive: c.flag(20)?,
     };
     Ok(RunRow {
         index: c.get(0)?,
@@ -273,6 +276,7 @@ mod tests {
                     wall_s: 0.25,
                     min_joint_margin: x(3) - 0.5,
                     max_speed_ratio: x(5),
+                    passive: k.is_multiple_of(2),
                 },
             }
         };
@@ -330,14 +334,16 @@ mod tests {
                     a.plant_failure,
                     a.non_finite_command,
                     a.violation,
-                    a.flags
+                    a.flags,
+                    a.passive
                 ),
                 (
                     b.form,
                     b.plant_failure,
                     b.non_finite_command,
                     b.violation,
-                    b.flags
+                    b.flags,
+                    b.passive
                 )
             );
         }

@@ -163,6 +163,8 @@ pub struct FormStats {
     pub max_speed_ratio: f64,
     /// Runs with a joint above its velocity limit on some step.
     pub velocity_limit_runs: usize,
+    /// Runs whose passivity verdict failed (`summary::passivity`).
+    pub not_passive_runs: usize,
     /// Union of the flags seen.
     pub flags: StepFlags,
     /// Indices into [`SweepResult::rows`] of the [`WORST_RUNS`] runs with the smallest margin.
@@ -221,6 +223,7 @@ impl SweepResult {
                     position_limit_runs: rows.iter().filter(|r| r.min_joint_margin < 0.0).count(),
                     max_speed_ratio: rows.iter().map(|r| r.max_speed_ratio).fold(0.0, f64::max),
                     velocity_limit_runs: rows.iter().filter(|r| r.max_speed_ratio > 1.0).count(),
+                    not_passive_runs: rows.iter().filter(|r| !r.passive).count(),
                     flags: rows.iter().fold(StepFlags::default(), |a, r| a | r.flags),
                     worst,
                 }
