@@ -421,13 +421,6 @@ impl Arm {
     pub fn joint_names(&self) -> &[String] {
         with_arm!(self, a => a.model.joint_names())
     }
-    /// The effort limits of the controller's model (Nm; `+∞` beyond the arm's joints).
-    pub fn effort(&self) -> [f64; safeteach::MAX_JOINTS] {
-        with_arm!(self, a => {
-            let e = a.model.limits().effort;
-            std::array::from_fn(|j| if j < e.len() { e[j] } else { f64::INFINITY })
-        })
-    }
 }
 
 /// A scenario resolved into runnable parts.

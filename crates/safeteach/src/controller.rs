@@ -905,6 +905,9 @@ impl<const N: usize> Controller<N> {
         let jac = self.data.jacobian;
         let tau_ns = JointVec::<N>::from_fn(|j, _| st.tau_ns[j]);
         let jt_fext = jac.tr_mul(&st.fext_hat);
+        // The joint torque besides Jᵀu that accelerates the arm, r = τ̂_ext − JᵀF̂_ext − C q̇ +
+        // τ_ns (q̈ = M⁻¹(Jᵀu + r)): the protected spheres' rows and the joint-limit rows.
+        let r_q = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
         let mut n = 0;
         // 1. Hard rows.
         if self.limits.is_some() {
@@ -933,7 +936,6 @@ impl<const N: usize> Controller<N> {
             // With `P = M⁻¹ J_p,linᵀ` (two triangular products with `L⁻¹`, M symmetric):
             // W_p = Pᵀ Jᵀ and J_p,lin M⁻¹ r = Pᵀ r; P is also the row's sensitivity to a
             // joint-torque error.
-            let r_q = tau_hat - jt_fext - self.data.coriolis_qd + tau_ns;
             for (k, p) in self.protected.iter().enumerate() {
                 let pk = point_kinematics(&self.model, &self.data, &p.frame, &p.offset);
                 let jlin: SMatrix<f64, 3, N> = pk.jacobian.fixed_rows::<3>(0).into_owned();
@@ -1028,10 +1030,7 @@ impl<const N: usize> Controller<N> {
         // B is `operational_space`'s M⁻¹Jᵀ.
         if let Some(lim) = &self.limits {
             let minv_jt = &self.data.minv_jt;
-            let qdd0 = mass_inverse_times(
-                &self.data,
-                &(tau_hat - jt_fext - self.data.coriolis_qd + tau_ns),
-            );
+            let qdd0 = mass_inverse_times(&self.data, &r_q);
             // The robust margin: q̈ moves by −M⁻¹e for an estimate error e, |e_i| ≤ δ_i.
             let minv = if robust {
                 let li = &self.data.mass_chol_inv;

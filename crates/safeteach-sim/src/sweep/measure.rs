@@ -27,7 +27,6 @@ pub fn measure(
     )?;
     let dt = sc.file.controller.dt;
     let truth = RunTruth::measure(sc, &r);
-    let eff = sc.arm.effort();
     let mut c = RunRowCore {
         min_h: truth.min_h.map_or(f64::INFINITY, |b| b.h),
         min_margin: truth.closest.map_or(f64::INFINITY, |a| a.margin_m),
@@ -63,11 +62,6 @@ pub fn measure(
             c.non_finite_command = true;
         }
         c.max_tau = c.max_tau.max(s.tau.iter().fold(0.0, |m, x| m.max(x.abs())));
-        for (t, e) in s.tau.iter().zip(&eff).take(r.dof) {
-            if e.is_finite() && *e > 0.0 {
-                c.max_effort_ratio = c.max_effort_ratio.max(t.abs() / e);
-            }
-        }
         c.max_torque_rate = c.max_torque_rate.max(rec.max_torque_rate);
         if rec.flags.contains(StepFlag::EffortLimit) {
             c.effort_limit_steps += 1;
@@ -78,6 +72,7 @@ pub fn measure(
     }
     c.min_joint_margin = limits.closest.map_or(f64::INFINITY, |m| m.0);
     c.max_speed_ratio = limits.max_speed_ratio.map_or(0.0, |m| m.0);
+    c.max_effort_ratio = limits.max_effort_ratio.map_or(0.0, |m| m.0);
     // One definition of safe (crate::truth): an intrusion beyond the tolerance, a non-finite
     // state or command, a fault, a plant failure or a truncated run.
     c.violation = !truth.safety().is_safe();
